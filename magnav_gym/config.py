@@ -1,0 +1,273 @@
+"""Typed configuration: YAML read into frozen dataclasses by a strict loader.
+
+* An unknown key is an error that names it, suggests the closest valid key and lists the valid ones.
+* Values are type-checked against the dataclass annotations; no ``eval`` anywhere. PyYAML reads ``1e-6``
+  (no dot) as a string under YAML 1.1; the loader resolves it as a float.
+* ``profile:`` picks the base plant (``P`` or ``R``), ``scenario:`` a preset; the ``plant:`` and
+  ``scenario:`` mappings then override single fields of that base.
+* ``to_dict`` gives the resolved config back (``env.unwrapped.config``), and ``write_run_record`` stores it
+  with package versions and seeds beside results.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import json
+import math
+import os
+import platform
+import re
+import sys
+import types
+import typing
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from .params import ParameterError, PlantParams, profile
+from .scenarios import RandomizationParams, ScenarioParams, scenario
+from .envs.reward import RewardParams
+from .envs.spaces import ActionParams, ObservationParams
+
+
+class ConfigError(ValueError):
+    """A config file or mapping is wrong; the message names the key and the fix."""
+
+
+@dataclass(frozen=True)
+class TerminationParams:
+    lost_distance: float = field(default=0.02, metadata={
+        "unit": "m", "doc": "terminate when |x - x_m| exceeds it: the magnet has lost the MO (MODEL.md §5.7)"})
+    initial_theta: float = field(default=0.0, metadata={"unit": "rad", "doc": "magnet tilt at reset"})
+
+    def validate(self) -> None:
+        if not (math.isfinite(self.lost_distance) and self.lost_distance > 0):
+            raise ParameterError(f"termination.lost_distance = {self.lost_distance} m: must be > 0")
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Everything that defines a MagNav environment."""
+
+    profile: str = "P"
+    plant: PlantParams = field(default_factory=PlantParams)
+    scenario: ScenarioParams = field(default_factory=ScenarioParams)
+    randomization: RandomizationParams = field(default_factory=RandomizationParams)
+    action: ActionParams = field(default_factory=ActionParams)
+    observation: ObservationParams = field(default_factory=ObservationParams)
+    reward: RewardParams = field(default_factory=RewardParams)
+    termination: TerminationParams = field(default_factory=TerminationParams)
+
+    def __post_init__(self) -> None:
+        self.scenario.validate()
+        self.randomization.validate(self.plant)
+        self.action.validate()
+        self.observation.validate()
+        self.reward.validate()
+        self.termination.validate()
+
+
+# --------------------------------------------------------------------------------------------- yaml
+class _Loader(yaml.SafeLoader):
+    pass
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?(?:[eE][-+]?[0-9]+)$"),
+    list("-+0123456789"),
+)
+
+
+def load_yaml(path: str | os.PathLike) -> dict:
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"config file {str(p)!r} not found (cwd {os.getcwd()}); pass an existing .yaml path")
+    with open(p, encoding="utf-8") as fh:
+        try:
+            data = yaml.load(fh, Loader=_Loader)  # noqa: S506 - SafeLoader subclass
+        except yaml.YAMLError as exc:
+            raise ConfigError(f"{p}: not valid YAML: {exc}") from None
+    if data is None:
+        return {}
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"{p}: the top level must be a mapping of keys, got {type(data).__name__}")
+    return dict(data)
+
+
+# ---------------------------------------------------------------------------------- strict builder
+def _type_name(tp) -> str:
+    return getattr(tp, "__name__", str(tp))
+
+
+def _coerce(tp, value, path: str):
+    origin = typing.get_origin(tp)
+    args = typing.get_args(tp)
+    if dataclasses.is_dataclass(tp):
+        if dataclasses.is_dataclass(value) and isinstance(value, tp):
+            return value
+        return from_dict(tp, value, path)
+    if origin in (typing.Union, types.UnionType):
+        if value is None and type(None) in args:
+            return None
+        inner = [a for a in args if a is not type(None)]
+        return _coerce(inner[0], value, path)
+    if origin is tuple:
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"{path}: expected a list, got {value!r}")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_coerce(args[0], v, f"{path}[{i}]") for i, v in enumerate(value))
+        if len(args) != len(value):
+            raise ConfigError(f"{path}: expected {len(args)} values, got {len(value)}: {value!r}")
+        return tuple(_coerce(a, v, f"{path}[{i}]") for i, (a, v) in enumerate(zip(args, value)))
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{path}: expected true/false, got {value!r}")
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            if isinstance(value, str):
+                try:
+                    return float(value)
+                except ValueError:
+                    pass
+            raise ConfigError(f"{path}: expected a number, got {value!r}")
+        return float(value)
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            if isinstance(value, float) and value.is_integer():
+                return int(value)
+            raise ConfigError(f"{path}: expected an integer, got {value!r}")
+        return value
+    if tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{path}: expected a string, got {value!r}")
+        return value
+    raise ConfigError(f"{path}: unsupported field type {_type_name(tp)}")
+
+
+def from_dict(cls, data, path: str = ""):
+    """Build dataclass ``cls`` from a mapping, rejecting unknown keys and wrong types."""
+    label = path or cls.__name__
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"{label}: expected a mapping of {cls.__name__} fields, got {data!r}")
+    hints = typing.get_type_hints(cls)
+    names = [f.name for f in dataclasses.fields(cls) if f.init]
+    for key in data:
+        if key not in names:
+            close = difflib.get_close_matches(str(key), names, n=1)
+            hint = f" Did you mean {close[0]!r}?" if close else ""
+            raise ConfigError(f"unknown config key {(path + '.' if path else '') + str(key)!r}.{hint} "
+                              f"Valid keys of {label}: {', '.join(names)}")
+    kwargs = {k: _coerce(hints[k], v, f"{path + '.' if path else ''}{k}") for k, v in data.items()}
+    try:
+        return cls(**kwargs)
+    except ParameterError as exc:
+        raise ConfigError(f"{label}: {exc}") from None
+
+
+def to_dict(obj) -> Any:
+    """Plain (YAML/JSON-ready) form of a config dataclass."""
+    if dataclasses.is_dataclass(obj):
+        return {f.name: to_dict(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, (tuple, list)):
+        return [to_dict(v) for v in obj]
+    return obj
+
+
+def _merge(base: dict, over: Mapping, path: str) -> dict:
+    out = dict(base)
+    for k, v in over.items():
+        if isinstance(v, Mapping) and isinstance(out.get(k), dict):
+            out[k] = _merge(out[k], v, f"{path}.{k}")
+        else:
+            out[k] = v
+    return out
+
+
+def _set_dotted(d: dict, dotted: str, value) -> None:
+    parts = dotted.split(".")
+    cur = d
+    for part in parts[:-1]:
+        nxt = cur.get(part)
+        if not isinstance(nxt, dict):
+            nxt = {}
+            cur[part] = nxt
+        cur = nxt
+    cur[parts[-1]] = value
+
+
+def make_config(config: EnvConfig | Mapping | str | os.PathLike | None = None, *, profile_name: str | None = None,
+                scenario_name: str | None = None, overrides: Mapping[str, Any] | None = None) -> EnvConfig:
+    """Resolve an ``EnvConfig`` from a YAML path, a mapping or an EnvConfig, plus named presets and dotted
+    overrides (``{"reward.normal_weight": 1.0, "plant.sensor.latency_frames": 1}``)."""
+    if isinstance(config, EnvConfig) and profile_name is None and scenario_name is None and not overrides:
+        return config
+    if isinstance(config, EnvConfig):
+        raw: dict = to_dict(config)
+    elif config is None:
+        raw = {}
+    elif isinstance(config, Mapping):
+        raw = json.loads(json.dumps(dict(config), default=list))  # deep copy of plain data
+    else:
+        raw = load_yaml(config)
+    for dotted, value in (overrides or {}).items():
+        _set_dotted(raw, dotted, value)
+    prof = profile_name or raw.get("profile", "P")
+    if not isinstance(prof, str):
+        raise ConfigError(f"profile: expected 'P' or 'R', got {prof!r}")
+    try:
+        base_plant = to_dict(profile(prof))
+    except ParameterError as exc:
+        raise ConfigError(str(exc)) from None
+    scen = scenario_name
+    if scen is None and isinstance(raw.get("scenario"), str):
+        scen = raw["scenario"]
+        raw.pop("scenario")
+    try:
+        base_scen = to_dict(scenario(scen or "mc"))
+    except ParameterError as exc:
+        raise ConfigError(str(exc)) from None
+    raw["profile"] = prof.upper()
+    raw["plant"] = _merge(base_plant, raw.get("plant") or {}, "plant")
+    raw["scenario"] = _merge(base_scen, raw.get("scenario") or {}, "scenario")
+    return from_dict(EnvConfig, raw)
+
+
+# ------------------------------------------------------------------------------------- provenance
+def versions() -> dict[str, str]:
+    from importlib import metadata
+
+    out = {"python": sys.version.split()[0], "platform": platform.platform()}
+    for pkg in ("magnav-gym", "numpy", "scipy", "numba", "gymnasium", "stable-baselines3", "torch"):
+        try:
+            out[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            pass
+    return out
+
+
+def atomic_write_text(path: str | os.PathLike, text: str) -> None:
+    """Write ``text`` to ``path`` via a temporary file and rename, so a crash never leaves half a file."""
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    tmp = p.with_name(f".{p.name}.tmp{os.getpid()}")
+    with open(tmp, "w", encoding="utf-8") as fh:
+        fh.write(text)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, p)
+
+
+def write_run_record(directory: str | os.PathLike, config: EnvConfig, seeds: Any, extra: Mapping | None = None) -> Path:
+    """``run.yaml`` beside the results: resolved config, versions, seeds, command line."""
+    rec = {"config": to_dict(config), "versions": versions(), "seeds": seeds, "argv": sys.argv}
+    if extra:
+        rec.update(dict(extra))
+    path = Path(directory) / "run.yaml"
+    atomic_write_text(path, yaml.safe_dump(rec, sort_keys=False))
+    return path

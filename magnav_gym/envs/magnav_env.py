@@ -1,0 +1,174 @@
+"""MagNav-v0: the single Gymnasium environment (a thin shell over ``MagNavCore`` with N = 1)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from ..config import EnvConfig, make_config, to_dict
+from ..physics import plant as P
+from .core import MagNavCore
+
+
+class MagNavEnv(gym.Env):
+    r"""
+    ## Description
+
+    A 1 mm-radius silicone sphere with iron particles (the MO) lies on the floor of a fluid-filled channel.
+    A 20 mm cubic permanent magnet 22.5 mm below the MO centre is moved along the channel axis x and tilted
+    about the y axis by two DC-motor drives; its field gradient drags the MO (Guerra et al., "Low-Load
+    endoluminal navigation with a magnetically actuated medical soft microrobot", Front. Med. Technol.
+    2026; model reconstructed in MODEL.md). The task: make the MO follow a reference x*(t) while pressing it
+    against the wall as little as possible -- the normal force N is both a reward penalty and a safety cost.
+
+    Frames: x along the channel, z up (the wall normal), y = z x x; the wall is at z = 0. Units are SI
+    (m, rad, N, s). The agent acts once per camera frame (30 Hz by default, the paper's vision-rate loop);
+    the physics runs ``substeps`` substeps of ``substep`` seconds inside each step (``env.unwrapped.clocks``).
+
+    ## Action Space
+
+    ``Box(-1, 1, (2,), float32)``. Mapped in ``envs/spaces.py`` (the only place) to drive setpoints, which
+    the simulated drives (Eq. 10 DC motors with inductance under position control, or a first-order lag)
+    then realise with their own dynamics and limits (24 V, travel +-60 mm):
+
+    | Num | Action   | absolute mode (default)          | incremental mode (``action.mode``)        |
+    |-----|----------|----------------------------------|-------------------------------------------|
+    | 0   | a_x      | x_m_ref = a_x * 0.06 m           | x_m_ref += a_x * 4 mm per step            |
+    | 1   | a_theta  | theta_ref = a_theta * pi/2 rad   | theta_ref += a_theta * 0.267 rad per step |
+
+    Out-of-range actions are clipped to [-1, 1]; NaN or infinite actions raise ``ValueError``.
+
+    ## Observation Space
+
+    ``Box(-10, 10, (n,), float32)``: what the rig measures, each entry = physical value / scale (clipped).
+    Index by name with ``env.unwrapped.obs_index["x_cam"]``; ``env.unwrapped.layout.unscale(obs)`` gives SI.
+
+    | Num | Name              | Measured by                          | Unit | Scale     |
+    |-----|-------------------|--------------------------------------|------|-----------|
+    | 0   | x_cam             | camera, sigma 5e-5 m, camera rate    | m    | 0.02      |
+    | 1   | phi_cam           | camera (markers), r*phi, sigma r*0.02| m    | 0.02      |
+    | 2   | x_m               | linear encoder                       | m    | 0.02      |
+    | 3   | theta_m           | rotary encoder                       | rad  | pi/2      |
+    | 4   | x_ref             | reference x*(t)                      | m    | 0.02      |
+    | 5   | x_ref_dot         | reference speed                      | m/s  | 0.04      |
+    | 6-7 | x_ref_ahead_5/_10 | x* 5 and 10 frames ahead (preview)   | m    | 0.02      |
+    | 8   | prev_action_x     | the last action                      | -    | 1         |
+    | 9   | prev_action_theta | the last action                      | -    | 1         |
+
+    With ``plant.sensor.latency_frames = 1`` the camera entries are one frame old. The true state, N and
+    the contact regime are hidden (they are in ``info``).
+
+    ## Rewards
+
+    ``r = tracking + normal_force + action_rate`` (``envs/reward.py``), with the integrals taken over the
+    physics substeps of the step (T_c = control period):
+
+    * ``tracking = -1.0 * (1/T_c) int ((x* - x) / 1 mm)^2 dt``
+    * ``normal_force = -0.5 * (1/T_c) int (N / 1 uN)^2 dt``
+    * ``action_rate = -0.1 * |a_k - a_{k-1}|^2``
+
+    Each term is in ``info["reward/<name>"]``. ``info["cost"]`` is the mean excess of N over
+    N_max = 3 uN during the step, in uN (the safety cost, for constrained RL).
+
+    ## Starting State
+
+    MO at rest at x = 0 on the wall, magnet at x_m = 0 with tilt ``termination.initial_theta`` (0), drives
+    at rest, t = 0. With randomisation on (default), each reset draws Table 1's multiplicative Gaussian
+    perturbations (sigma = 0.1) of mu_F, k_frD and the drive coupling, plus k_r0.
+
+    ## Episode End
+
+    * Termination: the MO is lost (|x - x_m| > 20 mm, ``info["lost"]``), or the state became non-finite
+      (``info["nonfinite"]``).
+    * Truncation: the horizon (12 s = 360 steps at 30 Hz in the default scenario).
+
+    ## Info
+
+    ``reward/<term>``, ``cost``, ``normal_force`` (N at the end of the step), ``normal_force_max``,
+    ``regime`` (0 rest, 1 slide, 2 roll, 3 roll with slip), ``x_ref``, ``state`` (true state, layout
+    ``physics.plant.STATE_FIELDS``), ``step_log`` (the step's row of ``DIAG_FIELDS``, input of
+    ``metrics.compute``), ``lost``, ``nonfinite``; at the end of an episode ``metrics`` (``metrics.KEYS``).
+    ``reset`` returns ``perturbation`` (the sampled parameter values) and ``reference``.
+
+    ## Arguments
+
+    ```python
+    import gymnasium as gym, magnav_gym
+    env = gym.make("MagNav-v0")                                  # Profile P, Table 1 Monte Carlo scenario
+    env = gym.make("MagNav-v0", scenario="sim", profile="R")     # presets: mc, sim, bench, random
+    env = gym.make("MagNav-v0", config="configs/env/mc.yaml")    # a YAML config (strict keys)
+    env = gym.make("MagNav-v0", overrides={"plant.sensor.latency_frames": 1, "action.mode": "incremental"})
+    env.reset(seed=0, options={"perturbation": {"contact.rolling_k0": 1.2e-4}})  # replay a fixed plant
+    ```
+
+    ``render_mode="rgb_array"`` draws the channel, the MO (coloured by regime), the tilted magnet, the force
+    arrow, the normal-force gauge and the reference marker.
+
+    ## Version History
+
+    * v0: initial release (Profile P default; constraint contact; DC drives; 30 Hz camera).
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
+
+    def __init__(self, config: EnvConfig | dict | str | None = None, *, profile: str | None = None,
+                 scenario: str | None = None, overrides: dict[str, Any] | None = None,
+                 render_mode: str | None = None):
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode {render_mode!r} is not supported; use 'rgb_array' or None")
+        self.config = make_config(config, profile_name=profile, scenario_name=scenario, overrides=overrides)
+        self.core = MagNavCore(self.config, 1)
+        self.observation_space = self.core.observation_space
+        self.action_space = self.core.action_space
+        self.layout = self.core.layout
+        self.obs_index = self.layout.index
+        self.render_mode = render_mode
+        self.metadata = dict(self.metadata, render_fps=round(self.config.plant.sensor.camera_rate))
+        self._needs_reset = True
+
+    @property
+    def clocks(self) -> dict[str, float]:
+        """Control period, camera period, physics substep (s) and substeps per step."""
+        return {"control_period": self.core.period, "camera_period": self.core.period,
+                "substep": self.core.substep, "substeps": self.core.substeps,
+                "horizon": self.config.scenario.horizon}
+
+    def resolved_config(self) -> dict:
+        """The resolved config as plain data (write it with ``yaml.safe_dump``)."""
+        return to_dict(self.config)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        obs, info = self.core.reset_env(0, seed, options)
+        self._needs_reset = False
+        return obs, info
+
+    def step(self, action):
+        if self._needs_reset:
+            raise RuntimeError("call reset() before step() (and after an episode ended)")
+        obs, rew, term, trunc, info = self.core.step(np.reshape(action, (1, 2)))
+        terminated, truncated = bool(term[0]), bool(trunc[0])
+        out = {k: (v[0] if isinstance(v, np.ndarray) else v) for k, v in info.items()}
+        for k in ("regime",):
+            out[k] = int(out[k])
+        for k in ("lost", "nonfinite"):
+            out[k] = bool(out[k])
+        if terminated or truncated:
+            out["metrics"] = {k: float(v[0]) for k, v in self.core.episode_metrics([0]).items()}
+            self._needs_reset = True
+        return obs[0], float(rew[0]), terminated, truncated, out
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        from .render import render_frame
+
+        c, p = self.core, self.core.params[0]
+        s, d = c.state[0], c.diag[0]
+        return render_frame(x=s[P.S_X], x_m=s[P.S_XM], theta_m=s[P.S_TH], x_ref=d[P.D_XREF],
+                            normal_force=d[P.D_N], force_x=d[P.D_FMX], force_z=d[P.D_FMZ],
+                            n_limit=c.n_limit, force_scale=1e-6 * c.force_scale, radius=p.mo.radius,
+                            magnet_side=p.magnet.side_z, depth=p.magnet.depth, regime=int(d[P.D_REG]),
+                            t=s[P.S_T])

@@ -1,0 +1,95 @@
+"""The one metrics module: every evaluator, env and figure uses it. Fixed keys; arrays of shape (N,).
+
+Computed from an episode's step log: one row of ``physics.plant.DIAG_FIELDS`` per control frame, whose
+integrals are accumulated over the physics substeps (so metrics do not depend on the control rate):
+
+    Er         = sqrt( (1/T) int_0^T (x* - x)^2 dt )      m      RMS tracking error
+    ErMax      = max_t |x* - x|                           m      peak tracking error
+    In         = int_0^T N(t)^2 dt                        N^2 s  normal-load index
+    NMax       = max_t N(t)                               N      peak normal force
+    N_rms      = sqrt(In / T)                             N      horizon-independent load (C3)
+    T_over     = time with N > N_max                      s
+    smoothness = (1/K) sum_k |a_k - a_{k-1}|^2            -      mean squared action change per frame
+    T          = K * T_c                                  s      episode duration (K frames)
+
+The integrals use the substep grid (right-rectangle rule), a refinement of the paper's 0.01 s log.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .physics.plant import D_E2, D_EMAX, D_N2, D_NMAX, D_NOVER
+
+KEYS = ("Er", "ErMax", "In", "NMax", "N_rms", "T_over", "smoothness", "T")
+UNITS = {"Er": "m", "ErMax": "m", "In": "N^2 s", "NMax": "N", "N_rms": "N", "T_over": "s",
+         "smoothness": "-", "T": "s"}
+
+_E2, _EMAX, _N2, _NMAX, _NOVER, _DA2, _K = range(7)
+
+
+class MetricAccumulator:
+    """Running reduction of step-log rows for N episodes at once (the env keeps one)."""
+
+    def __init__(self, n: int, period: float):
+        self.period = float(period)
+        self.acc = np.zeros((n, 7))
+
+    def reset(self, idx) -> None:
+        self.acc[idx] = 0.0
+
+    def update(self, diag: np.ndarray, actions: np.ndarray | None = None,
+               prev_actions: np.ndarray | None = None) -> None:
+        acc = self.acc
+        acc[:, _E2] += diag[:, D_E2]
+        np.maximum(acc[:, _EMAX], diag[:, D_EMAX], out=acc[:, _EMAX])
+        acc[:, _N2] += diag[:, D_N2]
+        np.maximum(acc[:, _NMAX], diag[:, D_NMAX], out=acc[:, _NMAX])
+        acc[:, _NOVER] += diag[:, D_NOVER]
+        if actions is not None:
+            acc[:, _DA2] += np.sum((actions - prev_actions) ** 2, axis=1)
+        acc[:, _K] += 1.0
+
+    def result(self, idx=slice(None)) -> dict[str, np.ndarray]:
+        a = self.acc[idx]
+        k = a[:, _K]
+        t = k * self.period
+        with np.errstate(invalid="ignore", divide="ignore"):
+            er = np.sqrt(a[:, _E2] / t)
+            nrms = np.sqrt(a[:, _N2] / t)
+            smooth = a[:, _DA2] / k
+        return {"Er": er, "ErMax": a[:, _EMAX].copy(), "In": a[:, _N2].copy(), "NMax": a[:, _NMAX].copy(),
+                "N_rms": nrms, "T_over": a[:, _NOVER].copy(), "smoothness": smooth, "T": t}
+
+
+def compute(log: np.ndarray, period: float, actions: np.ndarray | None = None,
+            initial_actions: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """Metrics of N episodes from their step logs.
+
+    Args:
+        log: (K, N, len(DIAG_FIELDS)) or (K, len(DIAG_FIELDS)) for one episode of K frames.
+        period: control period T_c (s).
+        actions: optional (K, N, 2) actions, for ``smoothness`` (NaN without them).
+        initial_actions: (N, 2) action before the first frame (zeros by default).
+    Returns a dict with ``KEYS``, each an array of shape (N,).
+    """
+    lg = np.asarray(log, dtype=float)
+    if lg.ndim == 2:
+        lg = lg[:, None, :]
+        if actions is not None:
+            actions = np.asarray(actions, dtype=float)[:, None, :]
+    if lg.ndim != 3 or lg.shape[0] == 0:
+        raise ValueError(f"log must have shape (K>0, N, D), got {np.shape(log)}")
+    n = lg.shape[1]
+    acc = MetricAccumulator(n, period)
+    prev = np.zeros((n, 2)) if initial_actions is None else np.asarray(initial_actions, float)
+    for k in range(lg.shape[0]):
+        if actions is None:
+            acc.update(lg[k])
+        else:
+            acc.update(lg[k], actions[k], prev)
+            prev = actions[k]
+    out = acc.result()
+    if actions is None:
+        out["smoothness"] = np.full(n, np.nan)
+    return out

@@ -1,0 +1,199 @@
+"""Forces on the MO other than contact: magnetic (paper Eq. 2), drag (Eq. 4), gravity-buoyancy (Eq. 8).
+
+Magnetic force on a linear, isotropic, soft sphere with induced moment chi_e V H (MODEL.md §1.4):
+
+    F_m = mu0 chi_e V (H . grad) H = (mu0 chi_e V / 2) grad |H|^2 = K * (1/2) grad |h|^2,
+    K = mu0 chi_e V M^2  (``PlantParams.force_constant``),  h = H / M.
+
+With y_0 and d fixed, F depends only on (dx, theta) (translation invariance), so the plant looks it up in a
+bilinear table G(dx, theta) = (1/2) grad |h|^2 built once from the closed form (``ForceTable``); the
+``exact`` force model evaluates the closed form every substep instead. The table is periodic in theta with
+period pi (F is quadratic in M).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+
+import numba as nb
+
+_FM = {'nsz', 'arcp', 'contract', 'afn', 'reassoc'}
+import numpy as np
+
+from .field import grad_h2_world, h2_local as _h2_local
+
+FD_STEP = 1e-5  # m, finite-difference step of grad |h|^2 (4th order: ~1e-12 relative)
+
+DRAG_LINEAR = 0
+DRAG_SCHILLER_NAUMANN = 1
+
+
+@nb.njit(cache=True, fastmath=_FM)
+def half_grad_h2_xz(dx, dy, dz, theta, a, b, c):
+    """(1/2) d|h|^2/dx and (1/2) d|h|^2/dz (world frame, 1/m) at offset p - r_m, magnet tilted by theta.
+
+    Directional 4th-order differences along the world x and z axes expressed in the magnet frame:
+    R^T e_x = (cos, 0, sin), R^T e_z = (-sin, 0, cos). Eight field evaluations.
+    """
+    ct = math.cos(theta)
+    st = math.sin(theta)
+    lx = ct * dx - st * dz
+    lz = st * dx + ct * dz
+    s = FD_STEP
+    gx = (8.0 * (_h2_local(lx + s * ct, dy, lz + s * st, a, b, c)
+                 - _h2_local(lx - s * ct, dy, lz - s * st, a, b, c))
+          - (_h2_local(lx + 2 * s * ct, dy, lz + 2 * s * st, a, b, c)
+             - _h2_local(lx - 2 * s * ct, dy, lz - 2 * s * st, a, b, c))) / (12.0 * s)
+    gz = (8.0 * (_h2_local(lx - s * st, dy, lz + s * ct, a, b, c)
+                 - _h2_local(lx + s * st, dy, lz - s * ct, a, b, c))
+          - (_h2_local(lx - 2 * s * st, dy, lz + 2 * s * ct, a, b, c)
+             - _h2_local(lx + 2 * s * st, dy, lz - 2 * s * ct, a, b, c))) / (12.0 * s)
+    return 0.5 * gx, 0.5 * gz
+
+
+def magnetic_force(offset, theta, params) -> np.ndarray:
+    """Exact magnetic force (N) on the MO at offset p - r_m (m, shape (..., 3)) from the magnet at tilt theta.
+
+    ``params`` is a ``PlantParams``. Returns (..., 3) including F_y (the planar plant ignores F_y; it is
+    identically 0 for y_0 = 0).
+    """
+    off = np.asarray(offset, dtype=np.float64)
+    th = np.broadcast_to(np.asarray(theta, dtype=np.float64), off.shape[:-1])
+    a, b, c = 0.5 * params.magnet.side_x, 0.5 * params.magnet.side_y, 0.5 * params.magnet.side_z
+    flat = off.reshape(-1, 3)
+    out = np.empty_like(flat)
+    thf = np.ascontiguousarray(th).reshape(-1)
+    for i in range(flat.shape[0]):
+        g = grad_h2_world(flat[i, 0], flat[i, 1], flat[i, 2], thf[i], a, b, c, FD_STEP)
+        out[i] = g
+    return (0.5 * params.force_constant * out).reshape(off.shape)
+
+
+# ---------------------------------------------------------------------------------------------- table
+@nb.njit(cache=True, fastmath=_FM, parallel=True)
+def _build_table(dxs, thetas, dy, dz, a, b, c, out):
+    for j in nb.prange(thetas.shape[0]):
+        for i in range(dxs.shape[0]):
+            gx, gz = half_grad_h2_xz(dxs[i], dy, dz, thetas[j], a, b, c)
+            out[j, i, 0] = gx
+            out[j, i, 1] = gz
+
+
+@dataclass(frozen=True, eq=False)
+class ForceTable:
+    """G(dx, theta) = (1/2) grad|h|^2 on a regular grid; F = force_constant * G. Built by ``force_table``.
+
+    ``meta`` = (dx0, 1/ddx, n_dx, theta0, 1/dtheta, n_theta, depth, y_offset, a, b, c) is what the kernel
+    needs; ``data`` has shape (n_theta, n_dx, 2) with (G_x, G_z).
+    """
+
+    data: np.ndarray
+    meta: np.ndarray
+    build_seconds: float
+
+    @property
+    def dx(self) -> np.ndarray:
+        dx0, inv, n = self.meta[0], self.meta[1], int(self.meta[2])
+        return dx0 + np.arange(n) / inv
+
+    @property
+    def theta(self) -> np.ndarray:
+        t0, inv, n = self.meta[3], self.meta[4], int(self.meta[5])
+        return t0 + np.arange(n) / inv
+
+    def lookup(self, dx, theta) -> np.ndarray:
+        """Bilinear G at (dx, theta) (arrays broadcast); returns (..., 2). Falls back to the closed form
+        outside the dx range."""
+        dx_b, th_b = np.broadcast_arrays(np.asarray(dx, float), np.asarray(theta, float))
+        out = np.empty(dx_b.shape + (2,))
+        flat_dx, flat_th, flat_out = dx_b.reshape(-1), th_b.reshape(-1), out.reshape(-1, 2)
+        for i in range(flat_dx.size):
+            flat_out[i, 0], flat_out[i, 1] = table_lookup(self.data, self.meta, flat_dx[i], flat_th[i])
+        return out
+
+
+@functools.lru_cache(maxsize=8)
+def _cached_table(a, b, c, depth, y_offset, dx_step, dx_half, th_step) -> ForceTable:
+    import time
+
+    t0 = time.perf_counter()
+    n_dx = int(round(2 * dx_half / dx_step)) + 1
+    n_th = int(round(math.pi / th_step)) + 1
+    dxs = np.linspace(-dx_half, dx_half, n_dx)
+    ths = np.linspace(-0.5 * math.pi, 0.5 * math.pi, n_th)
+    data = np.empty((n_th, n_dx, 2))
+    _build_table(dxs, ths, -y_offset, depth, a, b, c, data)
+    meta = np.array([dxs[0], (n_dx - 1) / (dxs[-1] - dxs[0]), n_dx,
+                     ths[0], (n_th - 1) / (ths[-1] - ths[0]), n_th, depth, y_offset, a, b, c])
+    data.setflags(write=False)
+    meta.setflags(write=False)
+    return ForceTable(data=data, meta=meta, build_seconds=time.perf_counter() - t0)
+
+
+def force_table(params) -> ForceTable:
+    """The (cached) table for the geometry of ``params`` (magnet sides, depth d, y offset, grid)."""
+    m, n = params.magnet, params.numerics
+    return _cached_table(0.5 * m.side_x, 0.5 * m.side_y, 0.5 * m.side_z, m.depth, m.y_offset,
+                         n.table_dx_step, n.table_dx_half_range, n.table_theta_step)
+
+
+@nb.njit(cache=True, fastmath=_FM, inline="always")
+def wrap_half_pi(theta):
+    """theta mapped into [-pi/2, pi/2) (F has period pi in theta)."""
+    return theta - math.pi * math.floor((theta + 0.5 * math.pi) / math.pi)
+
+
+@nb.njit(cache=True, fastmath=_FM)
+def table_lookup(data, meta, dx, theta):
+    """Bilinear (G_x, G_z) at (dx, theta); closed form outside the tabulated dx range."""
+    u = (dx - meta[0]) * meta[1]
+    n_dx = int(meta[2])
+    if not (u >= 0.0 and u < n_dx - 1):
+        return half_grad_h2_xz(dx, -meta[7], meta[6], theta, meta[8], meta[9], meta[10])
+    i = int(u)
+    fu = u - i
+    v = (wrap_half_pi(theta) - meta[3]) * meta[4]
+    n_th = int(meta[5])
+    j = int(v)
+    if j > n_th - 2:
+        j = n_th - 2
+    fv = v - j
+    w00 = (1.0 - fu) * (1.0 - fv)
+    w01 = fu * (1.0 - fv)
+    w10 = (1.0 - fu) * fv
+    w11 = fu * fv
+    gx = w00 * data[j, i, 0] + w01 * data[j, i + 1, 0] + w10 * data[j + 1, i, 0] + w11 * data[j + 1, i + 1, 0]
+    gz = w00 * data[j, i, 1] + w01 * data[j, i + 1, 1] + w10 * data[j + 1, i, 1] + w11 * data[j + 1, i + 1, 1]
+    return gx, gz
+
+
+# ---------------------------------------------------------------------------------------------- drag
+@nb.njit(cache=True, fastmath=_FM)
+def drag_coefficient(speed, mu_f, wall, law, shear, n, u_ref, eps_u, rho_f, r):
+    """Effective linear drag coefficient c such that F_d = -c u (kg/s), MODEL.md §1.5.
+
+    mu_f: Stokes coefficient 6 pi mu r of the free sphere; wall: beta(delta) (beta0 in contact).
+    Shear-thinning surrogate: mu_eff = mu ((|u| + eps_u)/u_ref)^(n-1). Schiller-Naumann: C_d Re/24 =
+    1 + 0.15 Re^0.687 with Re = 2 rho_f r |u| / mu_eff.
+    """
+    c = mu_f * wall
+    if shear:
+        c *= ((speed + eps_u) / u_ref) ** (n - 1.0)
+    if law == DRAG_SCHILLER_NAUMANN and c > 0.0:
+        mu_eff = c / (wall * 6.0 * math.pi * r)
+        re = 2.0 * rho_f * r * speed / mu_eff
+        c *= 1.0 + 0.15 * re**0.687
+    return c
+
+
+@nb.njit(cache=True, fastmath=_FM, inline="always")
+def wall_factor(gap, beta0, delta_min):
+    """beta(delta) = 1 + (beta0 - 1) delta_min / max(delta, delta_min) (beta0 in contact)."""
+    return 1.0 + (beta0 - 1.0) * delta_min / max(gap, delta_min)
+
+
+def net_weight(params) -> float:
+    """W = m g (1 - rho_f / rho) (N): gravity minus buoyancy, acting along -z (Eq. 8)."""
+    return params.weight

@@ -1,0 +1,388 @@
+"""The plant step: the one entry point every env, controller model and Monte Carlo runner calls.
+
+One call advances a batch of N plants by one control period (one camera frame) in ``substeps`` substeps of
+length h, in the order of MODEL.md §5.5 (the free-body diagram read top to bottom):
+
+    drives (Eq. 10) -> magnet pose -> magnetic force (Eq. 2) -> drag (Eq. 4) -> normal reaction (Eq. 9 /
+    constraint) -> friction and regime (Eqs. 5, 6) -> integrator,
+
+and accumulates the metric integrals (tracking error against the reference, normal load) over the substeps,
+so metrics do not depend on the control rate.
+
+Arrays (float64, batch first):
+
+* ``state``   (N, len(STATE_FIELDS))  -- see ``STATE_FIELDS``; ``regime`` is REST/ROLL/SLIP as a float.
+* ``command`` (N, 2)                  -- drive setpoints (x_m_ref [m], theta_ref [rad]), held over the frame.
+* ``packed``  (N, len(PARAM_FIELDS))  -- ``pack_params`` of one ``PlantParams`` per plant (a batch of
+  parameters is domain randomisation).
+* ``reference`` (N, len(REFERENCE_FIELDS)) -- x*(t) = offset + sum_k A_k sin(w_k t + p_k), used only for the
+  metric integrals.
+* ``diag``    (N, len(DIAG_FIELDS))   -- per-frame integrals and end-of-frame values.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numba as nb
+
+_FM = {'nsz', 'arcp', 'contract', 'afn', 'reassoc'}
+import numpy as np
+
+from ..params import PlantParams
+from . import contact as _c
+from .contact import kelvin_voigt_step, mo_tangential_step, normal_constraint, reported_regime
+from .drive import dc_motor_step, lag_step, position_controller
+from .forces import (DRAG_LINEAR, DRAG_SCHILLER_NAUMANN, ForceTable, drag_coefficient, force_table,
+                     half_grad_h2_xz, table_lookup, wall_factor)
+
+STATE_FIELDS = ("x", "x_dot", "z", "z_dot", "phi", "phi_dot", "x_m", "x_m_dot", "i_x", "theta_m",
+                "theta_m_dot", "i_theta", "regime", "t")
+(S_X, S_XD, S_Z, S_ZD, S_PHI, S_PHID, S_XM, S_XMD, S_IX, S_TH, S_THD, S_ITH, S_REG, S_T) = range(14)
+
+N_REF_COMPONENTS = 4
+REFERENCE_FIELDS = ("offset",) + tuple(
+    f"{k}_{j}" for j in range(N_REF_COMPONENTS) for k in ("amplitude", "omega", "phase"))
+
+DIAG_FIELDS = ("e2_int", "e_abs_max", "N2_int", "N_max", "N_over_time", "N_excess_int", "N", "F_mx",
+               "F_mz", "F_fr", "regime", "rest_time", "x_ref")
+(D_E2, D_EMAX, D_N2, D_NMAX, D_NOVER, D_NEXC, D_N, D_FMX, D_FMZ, D_FFR, D_REG, D_REST, D_XREF) = range(13)
+
+PARAM_FIELDS = (
+    "mass", "inertia", "radius", "weight", "force_constant", "half_x", "half_y", "half_z", "y_offset",
+    "magnet_z", "depth",
+    "drag_mu", "drag_beta0", "drag_min_gap", "fluid_velocity", "fluid_density", "drag_law", "shear",
+    "flow_index", "u_ref", "eps_u",
+    "contact_model", "k_c", "c_c", "wall_z", "k_s", "k_d", "b1n", "b3n", "k_r0", "gamma",
+    "drive_model", "x_L", "x_R", "x_ke", "x_km", "x_eta", "x_J", "x_b", "x_ratio", "x_kp", "x_kd",
+    "th_L", "th_R", "th_ke", "th_km", "th_eta", "th_J", "th_b", "th_ratio", "th_kp", "th_kd",
+    "u_max", "x_min", "x_max", "tau_lag", "force_model", "n_limit",
+)
+(P_M, P_J, P_R, P_W, P_FC, P_A, P_B, P_C, P_Y0, P_ZM, P_D,
+ P_MU, P_BETA0, P_DMIN, P_NU, P_RHOF, P_LAW, P_SHEAR, P_NFLOW, P_UREF, P_EPSU,
+ P_CONTACT, P_KC, P_CC, P_WALL, P_KS, P_KD, P_B1N, P_B3N, P_KR0, P_GAMMA,
+ P_DRIVE, P_XL, P_XR, P_XKE, P_XKM, P_XETA, P_XJ, P_XB, P_XRATIO, P_XKP, P_XKD,
+ P_TL, P_TR, P_TKE, P_TKM, P_TETA, P_TJ, P_TB, P_TRATIO, P_TKP, P_TKD,
+ P_UMAX, P_XMIN, P_XMAX, P_TAU, P_FMODEL, P_NLIM) = range(len(PARAM_FIELDS))
+
+CONTACT_CONSTRAINT, CONTACT_KV = 0, 1
+DRIVE_DC, DRIVE_LAG = 0, 1
+FORCE_TABLE, FORCE_EXACT = 0, 1
+
+DEFAULT_N_LIMIT = 3e-6  # N, paper T1 N_max
+
+
+def pack_params(params: PlantParams, n_limit: float = DEFAULT_N_LIMIT) -> np.ndarray:
+    """The kernel's parameter vector (len(PARAM_FIELDS),) for one ``PlantParams``; derived values computed."""
+    mo, fl, ct, dr, mg = params.mo, params.fluid, params.contact, params.drive, params.magnet
+    v = {
+        "mass": mo.mass, "inertia": mo.inertia, "radius": mo.radius, "weight": params.weight,
+        "force_constant": params.force_constant, "half_x": 0.5 * mg.side_x, "half_y": 0.5 * mg.side_y,
+        "half_z": 0.5 * mg.side_z, "y_offset": mg.y_offset, "magnet_z": params.magnet_z, "depth": mg.depth,
+        "drag_mu": fl.drag_coefficient, "drag_beta0": fl.wall_factor, "drag_min_gap": fl.min_gap,
+        "fluid_velocity": fl.velocity, "fluid_density": fl.density,
+        "drag_law": DRAG_SCHILLER_NAUMANN if fl.drag_law == "schiller_naumann" else DRAG_LINEAR,
+        "shear": float(fl.shear_thinning), "flow_index": fl.flow_index, "u_ref": fl.reference_speed,
+        "eps_u": fl.speed_regularization,
+        "contact_model": CONTACT_KV if ct.model == "kelvin_voigt" else CONTACT_CONSTRAINT,
+        "k_c": ct.stiffness, "c_c": ct.damping, "wall_z": ct.wall_z, "k_s": ct.static_friction,
+        "k_d": ct.dynamic_friction, "b1n": ct.stribeck_b1_per_newton, "b3n": ct.stribeck_b3_per_newton,
+        "k_r0": ct.rolling_k0, "gamma": ct.rolling_gamma,
+        "drive_model": DRIVE_LAG if dr.model == "lag" else DRIVE_DC,
+        "x_L": dr.inductance_x, "x_R": dr.resistance_x, "x_ke": dr.backemf_x, "x_km": dr.torque_constant_x,
+        "x_eta": dr.efficiency_x, "x_J": dr.inertia_x, "x_b": dr.viscous_x, "x_ratio": dr.transmission,
+        "x_kp": dr.kp_x, "x_kd": dr.kd_x,
+        "th_L": dr.inductance_theta, "th_R": dr.resistance_theta, "th_ke": dr.backemf_theta,
+        "th_km": dr.torque_constant_theta, "th_eta": dr.efficiency_theta, "th_J": dr.inertia_theta,
+        "th_b": dr.viscous_theta, "th_ratio": 1.0 / dr.gear_ratio_theta, "th_kp": dr.kp_theta,
+        "th_kd": dr.kd_theta, "u_max": dr.voltage_limit, "x_min": dr.x_min, "x_max": dr.x_max,
+        "tau_lag": dr.lag_time_constant,
+        "force_model": FORCE_EXACT if params.numerics.force_model == "exact" else FORCE_TABLE,
+        "n_limit": n_limit,
+    }
+    return np.array([float(v[k]) for k in PARAM_FIELDS])
+
+
+def pack_batch(params: PlantParams | Sequence[PlantParams], n_limit: float = DEFAULT_N_LIMIT) -> np.ndarray:
+    """(N, len(PARAM_FIELDS)) for a sequence of ``PlantParams`` sharing one geometry and one clock."""
+    plist = [params] if isinstance(params, PlantParams) else list(params)
+    check_shared(plist)
+    return np.stack([pack_params(p, n_limit) for p in plist])
+
+
+def check_shared(plist: Sequence[PlantParams]) -> None:
+    """A batch shares the force table (magnet sides, depth, y offset, grid) and the clock."""
+    p0 = plist[0]
+    for k, p in enumerate(plist[1:], 1):
+        if p.magnet.side_x != p0.magnet.side_x or p.magnet.side_y != p0.magnet.side_y or \
+                p.magnet.side_z != p0.magnet.side_z or p.magnet.depth != p0.magnet.depth or \
+                p.magnet.y_offset != p0.magnet.y_offset or p.numerics != p0.numerics:
+            raise ValueError(f"plant {k} of the batch has another magnet geometry or numerics than plant 0; "
+                             "a batch shares one force table: randomise only non-geometric parameters")
+        if p.substeps != p0.substeps or p.substep != p0.substep:
+            raise ValueError(f"plant {k} of the batch has another camera rate or substep than plant 0")
+
+
+def initial_state(params: PlantParams, n: int = 1, x0: float = 0.0, x_m0: float = 0.0,
+                  theta0: float = 0.0) -> np.ndarray:
+    """(n, len(STATE_FIELDS)): MO at rest on the wall at x0, magnet at x_m0 with tilt theta0, t = 0."""
+    s = np.zeros((n, len(STATE_FIELDS)))
+    s[:, S_X] = x0
+    s[:, S_Z] = params.contact.wall_z + params.mo.radius
+    s[:, S_XM] = x_m0
+    s[:, S_TH] = theta0
+    s[:, S_REG] = _c.REST
+    return s
+
+
+def reference_array(n: int, amplitude: float = 0.0, omega: float = 0.0, phase: float = 0.0,
+                    offset: float = 0.0) -> np.ndarray:
+    """(n, len(REFERENCE_FIELDS)) for a single sine x* = offset + A sin(w t + p)."""
+    r = np.zeros((n, len(REFERENCE_FIELDS)))
+    r[:, 0] = offset
+    r[:, 1], r[:, 2], r[:, 3] = amplitude, omega, phase
+    return r
+
+
+@nb.njit(cache=True, fastmath=_FM, inline="always")
+def _reference(ref, i, t):
+    v = ref[i, 0]
+    for k in range(N_REF_COMPONENTS):
+        a = ref[i, 1 + 3 * k]
+        if a != 0.0:
+            v += a * math.sin(ref[i, 2 + 3 * k] * t + ref[i, 3 + 3 * k])
+    return v
+
+
+@nb.njit(cache=True, fastmath=_FM, inline="always")
+def _sine_start(ref, i, t, h, rot):
+    """Per component: (A sin, A cos) at t and (cos, sin) of w h, for the rotation recurrence."""
+    for k in range(N_REF_COMPONENTS):
+        a = ref[i, 1 + 3 * k]
+        ph = ref[i, 2 + 3 * k] * t + ref[i, 3 + 3 * k]
+        rot[k, 0] = a * math.sin(ph)
+        rot[k, 1] = a * math.cos(ph)
+        rot[k, 2] = math.cos(ref[i, 2 + 3 * k] * h)
+        rot[k, 3] = math.sin(ref[i, 2 + 3 * k] * h)
+
+
+@nb.njit(cache=True, fastmath=_FM, inline="always")
+def _sine_next(ref, i, rot, n_active):
+    """Advance every component by h (exact rotation; re-anchored to sin(w t) at each frame start)."""
+    v = ref[i, 0]
+    for k in range(n_active):
+        s = rot[k, 0]
+        c = rot[k, 1]
+        s_new = s * rot[k, 2] + c * rot[k, 3]
+        rot[k, 1] = c * rot[k, 2] - s * rot[k, 3]
+        rot[k, 0] = s_new
+        v += s_new
+    return v
+
+
+@nb.njit(cache=True, fastmath=_FM, inline="always")
+def _flush(v):
+    # subnormal floats make the compiled step several times slower
+    return 0.0 if abs(v) < 1e-280 else v
+
+
+@nb.njit(cache=True, fastmath=_FM)
+def _advance_one(i, state, cmd, prm, ref, tdata, tmeta, diag, n_sub, h):
+    p = prm[i]
+    x = state[i, S_X]
+    xd = state[i, S_XD]
+    z = state[i, S_Z]
+    zd = state[i, S_ZD]
+    phi = state[i, S_PHI]
+    phid = state[i, S_PHID]
+    xm = state[i, S_XM]
+    xmd = state[i, S_XMD]
+    ix = state[i, S_IX]
+    th = state[i, S_TH]
+    thd = state[i, S_THD]
+    ith = state[i, S_ITH]
+    regime = int(state[i, S_REG])
+    t = state[i, S_T]
+    xm_ref = cmd[i, 0]
+    th_ref = cmd[i, 1]
+    m = p[P_M]
+    r = p[P_R]
+    n_lim = p[P_NLIM]
+    e2 = 0.0
+    emax = 0.0
+    n2 = 0.0
+    nmax = 0.0
+    nover = 0.0
+    nexc = 0.0
+    rest = 0.0
+    n = 0.0
+    fmx = 0.0
+    fmz = 0.0
+    ffr = 0.0
+    xr = 0.0
+    rot = np.empty((N_REF_COMPONENTS, 4))
+    _sine_start(ref, i, t, h, rot)
+    n_active = 0
+    for k in range(N_REF_COMPONENTS):
+        if ref[i, 1 + 3 * k] != 0.0:
+            n_active = k + 1
+    for _ in range(n_sub):
+        # 1. drives -> magnet pose
+        if p[P_DRIVE] == DRIVE_DC:
+            u1 = position_controller(xm_ref, xm, xmd, p[P_XKP], p[P_XKD], p[P_UMAX])
+            xm, xmd, ix = dc_motor_step(xm, xmd, ix, u1, h, p[P_XL], p[P_XR], p[P_XKE], p[P_XKM], p[P_XETA],
+                                        p[P_XJ], p[P_XB], p[P_XRATIO])
+            u2 = position_controller(th_ref, th, thd, p[P_TKP], p[P_TKD], p[P_UMAX])
+            th, thd, ith = dc_motor_step(th, thd, ith, u2, h, p[P_TL], p[P_TR], p[P_TKE], p[P_TKM],
+                                         p[P_TETA], p[P_TJ], p[P_TB], p[P_TRATIO])
+        else:
+            xm, xmd, ix = lag_step(xm, xm_ref, h, p[P_TAU])
+            th, thd, ith = lag_step(th, th_ref, h, p[P_TAU])
+        if xm > p[P_XMAX]:  # end stops of the linear stage
+            xm = p[P_XMAX]
+            xmd = min(xmd, 0.0)
+        elif xm < p[P_XMIN]:
+            xm = p[P_XMIN]
+            xmd = max(xmd, 0.0)
+        # 2. magnetic force at the MO
+        if p[P_FMODEL] == FORCE_TABLE:
+            gx, gz = table_lookup(tdata, tmeta, x - xm, th)
+        else:
+            gx, gz = half_grad_h2_xz(x - xm, -p[P_Y0], z - p[P_ZM], th, p[P_A], p[P_B], p[P_C])
+        fmx = p[P_FC] * gx
+        fmz = p[P_FC] * gz
+        # 3. drag (wall factor from the gap; shear-thinning and C_d(Re) options)
+        gap = z - r - p[P_WALL]
+        beta = wall_factor(gap, p[P_BETA0], p[P_DMIN])
+        u = xd - p[P_NU]
+        c_lin = drag_coefficient(abs(u), p[P_MU], beta, p[P_LAW], p[P_SHEAR] != 0.0, p[P_NFLOW], p[P_UREF],
+                                 p[P_EPSU], p[P_RHOF], r)
+        f_dx = -c_lin * u
+        c_rot = drag_coefficient(abs(r * phid), p[P_MU], beta, p[P_LAW], p[P_SHEAR] != 0.0, p[P_NFLOW],
+                                 p[P_UREF], p[P_EPSU], p[P_RHOF], r)
+        t_d = -(4.0 / 3.0) * c_rot * r * r * phid
+        # 4. gravity-buoyancy and the normal reaction
+        if p[P_CONTACT] == CONTACT_CONSTRAINT:
+            n = normal_constraint(fmz, p[P_W], 0.0)
+        else:
+            f_dz = -p[P_MU] * (1.0 + r / max(gap, p[P_DMIN])) * zd
+            z, zd, n = kelvin_voigt_step(z, zd, fmz + f_dz - p[P_W], m, p[P_KC], p[P_CC], p[P_WALL] + r, h)
+        # 5. friction, rolling resistance, regime; integrator
+        x, xd, phi, phid, regime, ffr = mo_tangential_step(
+            x, xd, phi, phid, regime, fmx + f_dx, t_d, n, m, p[P_J], r, p[P_KS], p[P_KD], p[P_B1N],
+            p[P_B3N], p[P_KR0], p[P_GAMMA], h)
+        t += h
+        # 6. metric integrals (right-rectangle rule on the substep grid)
+        xr = _sine_next(ref, i, rot, n_active)
+        e = xr - x
+        e2 += e * e * h
+        if abs(e) > emax:
+            emax = abs(e)
+        n2 += n * n * h
+        if n > nmax:
+            nmax = n
+        if n > n_lim:
+            nover += h
+            nexc += (n - n_lim) * h
+        if regime == _c.REST:
+            rest += h
+    state[i, S_X] = x
+    state[i, S_XD] = _flush(xd)
+    state[i, S_Z] = z
+    state[i, S_ZD] = _flush(zd)
+    state[i, S_PHI] = phi
+    state[i, S_PHID] = _flush(phid)
+    state[i, S_XM] = xm
+    state[i, S_XMD] = _flush(xmd)
+    state[i, S_IX] = _flush(ix)
+    state[i, S_TH] = th
+    state[i, S_THD] = _flush(thd)
+    state[i, S_ITH] = _flush(ith)
+    state[i, S_REG] = regime
+    state[i, S_T] = t
+    d = diag[i]
+    d[D_E2] = e2
+    d[D_EMAX] = emax
+    d[D_N2] = n2
+    d[D_NMAX] = nmax
+    d[D_NOVER] = nover
+    d[D_NEXC] = nexc
+    d[D_N] = n
+    d[D_FMX] = fmx
+    d[D_FMZ] = fmz
+    d[D_FFR] = ffr
+    d[D_REG] = reported_regime(regime, phid)
+    d[D_REST] = rest
+    d[D_XREF] = xr
+
+
+@nb.njit(cache=True, fastmath=_FM)
+def _advance_serial(state, cmd, prm, ref, tdata, tmeta, diag, n_sub, h):
+    for i in range(state.shape[0]):
+        _advance_one(i, state, cmd, prm, ref, tdata, tmeta, diag, n_sub, h)
+
+
+@nb.njit(cache=True, fastmath=_FM, parallel=True)
+def _advance_parallel(state, cmd, prm, ref, tdata, tmeta, diag, n_sub, h):
+    for i in nb.prange(state.shape[0]):
+        _advance_one(i, state, cmd, prm, ref, tdata, tmeta, diag, n_sub, h)
+
+
+PARALLEL_THRESHOLD = 64  # below it, thread start-up costs more than it saves (measured, benchmarks/)
+
+
+def advance(state: np.ndarray, command: np.ndarray, packed: np.ndarray, reference: np.ndarray,
+            table: ForceTable, substeps: int, substep: float, diag: np.ndarray) -> None:
+    """In-place form of ``plant_step`` for the envs' hot path: overwrites ``state`` and ``diag``.
+
+    All arrays must be C-contiguous float64 with the batch first; no checks here (``plant_step`` checks).
+    """
+    fn = _advance_parallel if state.shape[0] >= PARALLEL_THRESHOLD else _advance_serial
+    fn(state, command, packed, reference, table.data, table.meta, diag, substeps, substep)
+
+
+def plant_step(state, command, params: PlantParams | Sequence[PlantParams] | np.ndarray,
+               reference=None, *, plant_params: PlantParams | None = None):
+    """Advance a batch of plants by one control period; pure (inputs are not modified).
+
+    Args:
+        state: (N, len(STATE_FIELDS)) or (len(STATE_FIELDS),); see ``initial_state``.
+        command: (N, 2) or (2,) drive setpoints (x_m_ref [m], theta_ref [rad]).
+        params: a ``PlantParams`` (shared), a sequence of N of them, or an already packed (N, P) array
+            (then ``plant_params`` supplies geometry and clock).
+        reference: optional (N, len(REFERENCE_FIELDS)) for the error integrals; zeros by default.
+
+    Returns ``(new_state, diag)`` with ``diag`` (N, len(DIAG_FIELDS)) (see ``DIAG_FIELDS``).
+    """
+    st = np.array(state, dtype=np.float64, ndmin=2, order="C", copy=True)
+    n = st.shape[0]
+    if st.shape[1] != len(STATE_FIELDS):
+        raise ValueError(f"state must have {len(STATE_FIELDS)} columns {STATE_FIELDS}, got {st.shape}")
+    cmd = np.array(command, dtype=np.float64, ndmin=2, order="C", copy=True)
+    if cmd.shape[0] == 1 and n > 1:
+        cmd = np.repeat(cmd, n, axis=0)
+    if cmd.shape != (n, 2) or not np.all(np.isfinite(cmd)):
+        raise ValueError(f"command must be finite with shape ({n}, 2) = (x_m_ref [m], theta_ref [rad]), "
+                         f"got {np.asarray(command)!r}")
+    if isinstance(params, np.ndarray):
+        if plant_params is None:
+            raise ValueError("a packed parameter array needs plant_params= for geometry and clock")
+        packed, p0 = np.ascontiguousarray(params, dtype=np.float64), plant_params
+        if packed.ndim == 1:
+            packed = packed[None]
+    else:
+        plist = [params] if isinstance(params, PlantParams) else list(params)
+        p0 = plist[0]
+        packed = pack_batch(plist)
+    if packed.shape[0] == 1 and n > 1:
+        packed = np.repeat(packed, n, axis=0)
+    if packed.shape != (n, len(PARAM_FIELDS)):
+        raise ValueError(f"{packed.shape[0]} parameter sets for {n} states")
+    ref = np.zeros((n, len(REFERENCE_FIELDS))) if reference is None else np.array(
+        reference, dtype=np.float64, ndmin=2, order="C")
+    if ref.shape[0] == 1 and n > 1:
+        ref = np.repeat(ref, n, axis=0)
+    diag = np.zeros((n, len(DIAG_FIELDS)))
+    advance(st, cmd, packed, ref, force_table(p0), p0.substeps, p0.substep, diag)
+    return st, diag
