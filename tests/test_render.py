@@ -201,3 +201,13 @@ def test_fast_enough():
         render.render_frame(**{**kw, "x": 1e-4 * i, "theta_m": 0.02 * i})
     per_frame = (time.perf_counter() - t0) / n
     assert per_frame < 0.02  # ~1-2 ms typical; loose bound against noisy CI machines
+
+
+def test_large_upward_force_is_capped_below_hud():
+    g = render.view_geometry(x=0.0, x_m=0.0)
+    img = frame(force_x=0.0, force_z=1e-3)
+    capped = color_mask(img, render._ARROW_CAPPED)
+    assert capped.any()
+    rows, _ = np.nonzero(capped)
+    assert rows.min() >= g.hud_h
+    assert not color_mask(frame(force_x=0.5e-6, force_z=0.0), render._ARROW_CAPPED).any()

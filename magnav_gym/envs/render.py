@@ -4,7 +4,7 @@
 same inputs give the same array) and needs only numpy. Shapes are rasterised against pixel centres
 (cached per frame size): discs as boolean masks over their bounding box, convex polygons (the rotated magnet
 halves, the arrow shaft and head, markers) by scanlines -- per pixel row the span of centres that pass all
-the polygon's edge (half-plane) tests -- and axis-aligned bars by slicing. A 640x360 frame costs ~1 ms.
+the polygon's edge (half-plane) tests -- and axis-aligned bars by slicing. A 640x360 frame costs ~1-2 ms.
 
 Layout (side view, x to the right, z up, **one scale for x and z**, so the geometry is honest):
 
@@ -26,9 +26,10 @@ about +y with the magnetisation along ``(sin theta, cos theta)`` in (x, z) -- so
 pole toward +x, matching ``physics.field`` -- north half red, south half blue; a dashed vertical line across
 the channel and a triangle in the floor wall at ``x_ref``; the force on the MO as an arrow from the MO centre
 along ``(force_x, force_z)``, ``ARROW_PX_PER_SCALE`` px per ``force_scale`` newton, capped at
-``ARROW_MAX_FRAC * min(width, height)`` px (a capped arrow is drawn magenta instead of near-black; forces
-under ``ARROW_MIN_PX`` px draw no arrow); the normal-force gauge filling ``normal_force / (1.5 n_limit)`` of
-its length (clipped to [0, 1]) with a white mark at ``n_limit``, green below and red above ``n_limit``.
+``ARROW_MAX_FRAC * min(width, height)`` px and so that its tip stays below the HUD and inside the frame
+(a capped arrow is drawn magenta instead of near-black; forces under ``ARROW_MIN_PX`` px draw no arrow);
+the normal-force gauge filling ``normal_force / (1.5 n_limit)`` of its length (clipped to [0, 1]) with a
+white mark at ``n_limit``, green below and red above ``n_limit``.
 
 Non-finite inputs raise ``ValueError``; so do non-positive sizes/scales (``n_limit``, ``force_scale``,
 ``radius``, ``magnet_side``, ``view_half_width``, ``channel_height``, ``t_max``) and frames smaller than
@@ -440,11 +441,17 @@ def render_frame(*, x, x_m, theta_m, x_ref, normal_force, force_x, force_z, n_li
         mag = fmax * nrm
         cap = ARROW_MAX_FRAC * min(width, height)
         length = ARROW_PX_PER_SCALE * (mag / force_scale)
+        dc, dr = fx, -fz
+        # keep the tip inside the world area (below the HUD, inside the frame)
+        for d, p, lo_, hi_ in ((dc, oc, 2.0, width - 2.0), (dr, orow, top + 2.0, height - 2.0)):
+            if d > 1e-12:
+                cap = min(cap, max((hi_ - p) / d, 0.0))
+            elif d < -1e-12:
+                cap = min(cap, max((lo_ - p) / d, 0.0))
         capped = not length <= cap
         length = min(length, cap)
         if length >= ARROW_MIN_PX:
             acol = _ARROW_CAPPED if capped else _ARROW
-            dc, dr = fx, -fz
             ec, er = oc + dc * length, orow + dr * length
             head = min(10.0, 0.45 * length)
             bc, br = ec - dc * head, er - dr * head

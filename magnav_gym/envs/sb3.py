@@ -24,13 +24,13 @@ class MagNavSB3VecEnv(VecEnv):
                  overrides: dict[str, Any] | None = None, seed: int | None = None):
         self.config = make_config(config, profile_name=profile, scenario_name=scenario, overrides=overrides)
         self.core = MagNavCore(self.config, num_envs)
+        self.render_mode = None
         super().__init__(num_envs, self.core.observation_space, self.core.action_space)
         self._seed = seed
         self._actions = np.zeros((num_envs, 2))
         self._ep_return = np.zeros(num_envs)
         self._ep_len = np.zeros(num_envs, dtype=np.int64)
         self._t0 = time.time()
-        self.render_mode = None
 
     def seed(self, seed: int | None = None):
         self._seed = seed

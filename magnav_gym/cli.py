@@ -1,0 +1,130 @@
+"""``magnav`` command line. ``magnav run``: one episode of MagNav-v0 with a printed metrics line and a PNG."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+class PositionPI:
+    """Position-only law of MODEL.md §5.2 (the paper's mode 1), from the observation alone:
+    x_m_ref = x* + K (x* - x') + K_i sum (x* - x') T, theta_ref = 0. Actions in absolute mode."""
+
+    def __init__(self, layout, period: float, x_range: float, k: float = 1.0, k_i: float = 0.5):
+        self.layout, self.period, self.x_range, self.k, self.k_i = layout, period, x_range, k, k_i
+        self.integral = 0.0
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        e = self.layout.get(obs, "x_ref") - self.layout.get(obs, "x_cam")
+        self.integral += e * self.period
+        x_ref = self.layout.get(obs, "x_ref") + self.k * e + self.k_i * self.integral
+        return np.array([x_ref / self.x_range, 0.0], dtype=np.float32)
+
+
+def run_episode(scenario: str = "mc", seed: int = 0, seconds: float | None = None, out: str | None = "runs/demo",
+                config: str | None = None, quiet: bool = False) -> dict:
+    """Run one episode of the position-only law; write metrics.json, run.yaml and run.png to ``out``."""
+    import gymnasium as gym
+
+    import magnav_gym  # noqa: F401
+    from magnav_gym.config import atomic_write_text, write_run_record
+    from magnav_gym.physics import plant as P
+
+    overrides = {"scenario.horizon": seconds} if seconds else None
+    env = gym.make("MagNav-v0", config=config, scenario=None if config else scenario, overrides=overrides,
+                   max_episode_steps=-1)
+    core = env.unwrapped.core
+    policy = PositionPI(env.unwrapped.layout, core.period, env.unwrapped.config.action.x_range)
+    obs, info0 = env.reset(seed=seed)
+    rows = {k: [] for k in ("t", "x_ref", "x", "x_m", "theta_m", "N", "x_cam")}
+    t0 = time.perf_counter()
+    while True:
+        obs, r, term, trunc, info = env.step(policy(obs))
+        s = info["state"]
+        for k, v in (("t", s[P.S_T]), ("x_ref", info["x_ref"]), ("x", s[P.S_X]), ("x_m", s[P.S_XM]),
+                     ("theta_m", s[P.S_TH]), ("N", info["normal_force_max"]),
+                     ("x_cam", env.unwrapped.layout.get(obs, "x_cam"))):
+            rows[k].append(float(v))
+        if term or trunc:
+            break
+    wall = time.perf_counter() - t0
+    m = info["metrics"]
+    line = (f"MagNav-v0 [{scenario}, seed {seed}, position-only law, {m['T']:.1f} s]: "
+            f"Er {m['Er'] * 1e3:.3f} mm | ErMax {m['ErMax'] * 1e3:.3f} mm | In {m['In']:.3e} N^2 s | "
+            f"NMax {m['NMax'] * 1e6:.3f} uN | N_rms {m['N_rms'] * 1e6:.3f} uN | "
+            f"{'terminated' if term else 'truncated'} | {len(rows['t'])} steps in {wall:.2f} s")
+    result = {"metrics": m, "terminated": bool(term), "steps": len(rows["t"]), "wall_seconds": wall,
+              "perturbation": info0["perturbation"]}
+    if out:
+        outdir = Path(out)
+        outdir.mkdir(parents=True, exist_ok=True)
+        write_run_record(outdir, env.unwrapped.config, {"seed": seed})
+        atomic_write_text(outdir / "metrics.json", json.dumps(result, indent=2))
+        result["figure"] = str(_plot(rows, outdir / "run.png", core.n_limit))
+    if not quiet:
+        print(line)
+        if out:
+            print(f"wrote {out}/metrics.json, {out}/run.yaml, {result['figure']}")
+    return result
+
+
+def _plot(rows: dict, path: Path, n_limit: float) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = np.array(rows["t"])
+    fig, ax = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+    ax[0].plot(t, np.array(rows["x_ref"]) * 1e3, "k--", label="x* (reference)")
+    ax[0].plot(t, np.array(rows["x"]) * 1e3, label="x (MO, true)")
+    ax[0].plot(t, np.array(rows["x_m"]) * 1e3, alpha=0.7, label="x_m (magnet)")
+    ax[0].set_ylabel("position (mm)")
+    ax[0].legend(loc="upper right", fontsize=8)
+    ax[1].plot(t, np.degrees(rows["theta_m"]))
+    ax[1].set_ylabel("magnet tilt (deg)")
+    ax[2].plot(t, np.array(rows["N"]) * 1e6, label="N (peak per step)")
+    ax[2].axhline(n_limit * 1e6, color="r", ls=":", label="N_max")
+    ax[2].set_ylabel("normal force (uN)")
+    ax[2].set_xlabel("t (s)")
+    ax[2].legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    tmp = path.with_name("." + path.name)
+    fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+    tmp.replace(path)
+    return path
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="magnav", description=__doc__)
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    r = sub.add_parser("run", help="one episode of MagNav-v0 with the position-only law; metrics + PNG")
+    r.add_argument("--scenario", default="mc", help="preset: mc (default), sim, bench, random")
+    r.add_argument("--config", default=None, help="a YAML env config (overrides --scenario)")
+    r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--seconds", type=float, default=None, help="horizon (default: the scenario's)")
+    r.add_argument("--out", default="runs/demo", help="output folder")
+    args = ap.parse_args(argv)
+    from magnav_gym.config import ConfigError
+    from magnav_gym.params import ParameterError
+
+    try:
+        if args.cmd == "run":
+            if args.seconds is not None and not (math.isfinite(args.seconds) and args.seconds > 0):
+                ap.error(f"--seconds {args.seconds}: must be > 0")
+            run_episode(args.scenario, args.seed, args.seconds, args.out, args.config)
+    except (ConfigError, ParameterError) as exc:
+        print(f"magnav: error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
