@@ -17,6 +17,7 @@ The integrals use the substep grid (right-rectangle rule), a refinement of the p
 
 from __future__ import annotations
 
+import numba as nb
 import numpy as np
 
 from .physics.plant import D_E2, D_EMAX, D_N2, D_NMAX, D_NOVER
@@ -26,6 +27,20 @@ UNITS = {"Er": "m", "ErMax": "m", "In": "N^2 s", "NMax": "N", "N_rms": "N", "T_o
          "smoothness": "-", "T": "s"}
 
 _E2, _EMAX, _N2, _NMAX, _NOVER, _DA2, _K = range(7)
+
+
+@nb.njit(cache=True)
+def accumulate(acc, d, da2):
+    """Fold one frame's step-log row ``d`` (and its squared action change) into an accumulator row."""
+    acc[_E2] += d[D_E2]
+    if d[D_EMAX] > acc[_EMAX]:
+        acc[_EMAX] = d[D_EMAX]
+    acc[_N2] += d[D_N2]
+    if d[D_NMAX] > acc[_NMAX]:
+        acc[_NMAX] = d[D_NMAX]
+    acc[_NOVER] += d[D_NOVER]
+    acc[_DA2] += da2
+    acc[_K] += 1.0
 
 
 class MetricAccumulator:
@@ -40,15 +55,9 @@ class MetricAccumulator:
 
     def update(self, diag: np.ndarray, actions: np.ndarray | None = None,
                prev_actions: np.ndarray | None = None) -> None:
-        acc = self.acc
-        acc[:, _E2] += diag[:, D_E2]
-        np.maximum(acc[:, _EMAX], diag[:, D_EMAX], out=acc[:, _EMAX])
-        acc[:, _N2] += diag[:, D_N2]
-        np.maximum(acc[:, _NMAX], diag[:, D_NMAX], out=acc[:, _NMAX])
-        acc[:, _NOVER] += diag[:, D_NOVER]
-        if actions is not None:
-            acc[:, _DA2] += np.sum((actions - prev_actions) ** 2, axis=1)
-        acc[:, _K] += 1.0
+        da2 = np.zeros(len(diag)) if actions is None else np.sum((actions - prev_actions) ** 2, axis=1)
+        for i in range(len(diag)):
+            accumulate(self.acc[i], diag[i], da2[i])
 
     def result(self, idx=slice(None)) -> dict[str, np.ndarray]:
         a = self.acc[idx]

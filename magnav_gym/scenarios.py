@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numba as nb
 import numpy as np
 
 from .params import ParameterError, PlantParams, replace
@@ -108,6 +109,21 @@ def reference_value(row: np.ndarray, t):
         if a != 0.0:
             x = x + a * np.sin(w * t + p)
             v = v + a * w * np.cos(w * t + p)
+    return x, v
+
+
+@nb.njit(cache=True)
+def reference_at(row, t):
+    """x*(t), x*'(t) of one reference row."""
+    x = row[0]
+    v = 0.0
+    for j in range(N_REF_COMPONENTS):
+        a = row[1 + 3 * j]
+        if a != 0.0:
+            w = row[2 + 3 * j]
+            ph = w * t + row[3 + 3 * j]
+            x += a * math.sin(ph)
+            v += a * w * math.cos(ph)
     return x, v
 
 

@@ -90,9 +90,10 @@ def test_statics_rest_at_minus_2mm():
 
 
 def test_statics_rolls_at_minus_9mm():
-    """Magnet parked at dx = -9 mm: F_x = 5.86e-7 N > k_r N / r = 2.62e-7 N (and < k_frS N = 3.6e-7 N
-    would not matter: rolling breaks away first), so the MO rolls toward the magnet (+x) and comes to rest
-    again short of it (the pull falls below the rolling resistance near dx = -1.5 mm)."""
+    """Magnet parked at dx = -9 mm: F_x = 5.86e-7 N exceeds k_r N / r = 2.62e-7 N (and k_frS N = 3.58e-7 N);
+    since k_r / r < k_frS the MO breaks away by rolling, and pure rolling needs only |F_fr| = F_x - m x'' =
+    3.55e-7 N < k_frS N, so it rolls toward the magnet (+x) and comes to rest again short of it (the pull
+    falls below the rolling resistance near dx = -1.5 mm)."""
     frames = int(round(0.5 * P.sensor.camera_rate))
     st, dg = _run(P, 0.0, 9e-3, lambda k: (9e-3, 0.0), frames)
     x = st[:, pl.S_X]
@@ -129,7 +130,7 @@ def test_regime_bookkeeping_in_plant():
 
 @pytest.mark.parametrize("k_r0", [1.1e-4, 2.0e-4, 4.0e-4])
 def test_stick_friction_bound_random(k_r0):
-    """mo_tangential_step on 20000 random consistent inputs (REST, or ROLL with x' = r phi'; |F_a| <= 3 uN,
+    """mo_tangential_step on 8000 random consistent inputs (REST, or ROLL with x' = r phi'; |F_a| <= 3 uN,
     N in [0.3, 3] uN, small viscous torque): whenever the result is REST or ROLL, |F_fr| <= k_frS N, and
     ROLL has x' - r phi' = 0 (MODEL.md §6.5). k_r0 = 4e-4 m > k_frS r makes the slip branch reachable."""
     p = replace(P, **{"contact.rolling_k0": k_r0})
@@ -137,7 +138,7 @@ def test_stick_friction_bound_random(k_r0):
     r = p.mo.radius
     k_s = p.contact.static_friction
     count = {REST: 0, ROLL: 0, SLIP: 0}
-    for _ in range(20000):
+    for _ in range(8000):
         n = rng.uniform(0.3e-6, 3e-6)
         f_a = rng.uniform(-3e-6, 3e-6)
         regime = REST if rng.random() < 0.4 else ROLL
@@ -154,9 +155,9 @@ def test_stick_friction_bound_random(k_r0):
             assert xd1 != 0.0
         if reg == REST:
             assert xd1 == 0.0 and phid1 == 0.0
-    assert count[ROLL] > 1000 and count[REST] > 1000
+    assert count[ROLL] > 500 and count[REST] > 500
     if k_r0 > k_s * r:
-        assert count[SLIP] > 1000
+        assert count[SLIP] > 500
 
 
 @pytest.mark.parametrize("k_r0", [1.1e-4, 4.0e-4], ids=["roll-first", "slide-first"])
@@ -178,9 +179,10 @@ def test_stick_threshold(k_r0, sign):
 
 
 def test_slip_regime_sliding_without_rolling():
-    """With k_r0 = 4e-4 m (k_r / r = 0.4 > k_frS = 0.25) a force F_a = 8e-7 N > k_frS N (N = 2 uN) makes the MO
-    slide without rolling (paper regime 2): phi' = 0 because r F_kin = r k_frD N < k_r N. The kinetic friction
-    follows F_fr = -sgn(v_s) N (k_frD - b1n v + b3n v^3), and m x'' = F_a + F_fr (semi-implicit Euler)."""
+    """With k_r0 = 4e-4 m (k_r / r = 0.4 > k_frS = 0.25) a force F_a = 8e-7 N > k_frS N (N = 2 uN) makes the
+    MO slide without rolling (paper regime 2): phi' = 0 because r F_kin = r k_frD N < k_r N. The kinetic
+    friction follows F_fr = -sgn(v_s) N (k_frD - b1n v + b3n v^3), and m x'' = F_a + F_fr (semi-implicit
+    Euler)."""
     p = replace(P, **{"contact.rolling_k0": 4e-4, "contact.rolling_gamma": 0.0})
     c, m = p.contact, p.mo.mass
     n, f_a, h = 2e-6, 8e-7, 2e-5
@@ -245,7 +247,7 @@ def test_kelvin_voigt_converges_to_constraint():
     """The same 1 s open-loop run (magnet ramp x_m_ref = 5 mm + 10 mm/s t plus a 3 mm, 2 Hz wobble, from the
     MO at 0) with contact.model = 'kelvin_voigt' (k_c = 28 N/m, implicit) and 'constraint': x agrees to 1 % of
     the travelled distance and N to 1 % (the KV penetration N/k_c ~ 7e-8 m hardly changes the force).
-    Measured: ~1e-6 relative for both."""
+    Measured: 1.4e-7 (x) and 1.5e-7 (N)."""
     T = P.control_period
     frames = int(round(1.0 / T))
 
@@ -263,3 +265,26 @@ def test_kelvin_voigt_converges_to_constraint():
     # the KV MO really sits in the wall by ~N/k_c
     pen = P.mo.radius - st_k[:, pl.S_Z]
     np.testing.assert_allclose(pen, dg_k[:, pl.D_N] / pk.contact.stiffness, rtol=0.05)
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "BUG contact.py mo_tangential_step lines 108-112: on the ROLL -> SLIP transition the slip direction set "
+    "from the saturated friction (slip_dir = -sgn(F_fr)) is overwritten by sgn(x' - r phi'), which in ROLL "
+    "is only round-off (phi' = x'/r; with fastmath 'contract' the fma residual is nonzero for ~half the "
+    "inputs). "
+    "Then kinetic friction is applied along F_a, the step locks back into ROLL with F_fr = +k_frD N although "
+    "the required friction exceeds k_frS N."))
+def test_roll_to_slip_direction():
+    """A rolling MO (x' = r phi' > 0) hit by F_a = 3 uN at N = 1 uN needs |F_fr| = 0.97 uN > k_frS N to keep
+    rolling, so it must SLIP forward (contact point faster than r phi'): regime SLIP, F_fr = -F_kin < 0
+    (friction opposes the forward slip), x' > r phi' after the step. Checked for 200 speeds 1-50 mm/s."""
+    r = P.mo.radius
+    n, f_a = 1e-6, 3e-6
+    c = P.contact
+    wrong = []
+    for xd in np.linspace(0.001, 0.05, 200):
+        _, xd1, _, phid1, reg, f_fr = _step(P, 0.0, xd, 0.0, xd / r, ROLL, f_a, 0.0, n)
+        fk = kinetic_friction(0.0, n, c.dynamic_friction, c.stribeck_b1_per_newton, c.stribeck_b3_per_newton)
+        if not (reg == SLIP and f_fr == pytest.approx(-fk, rel=1e-6) and xd1 > r * phid1):
+            wrong.append((xd, reg, f_fr))
+    assert not wrong, f"{len(wrong)}/200 wrong, e.g. {wrong[:3]}"

@@ -35,7 +35,8 @@ def _theta_axis():
 
 def _second_order(ax):
     """(v_inf / u, omega_n, zeta) of the linear motor: w/u = eta k_m / ((L s + R)(J s + b) + eta k_m k_e)."""
-    L, R, ke, km, eta, J, b = (ax[k] for k in ("inductance", "resistance", "k_e", "k_m", "eta", "inertia", "b"))
+    keys = ("inductance", "resistance", "k_e", "k_m", "eta", "inertia", "b")
+    L, R, ke, km, eta, J, b = (ax[k] for k in keys)
     wn = math.sqrt((R * b + eta * km * ke) / (L * J))
     zeta = (R / L + b / J) / (2 * wn)
     return eta * km / (R * b + eta * km * ke), wn, zeta
@@ -141,7 +142,7 @@ def test_lag_step_time_constant():
 
 
 def test_lag_drive_in_plant():
-    """drive.model = 'lag' in plant_step: x_m(t) = x_ref (1 - exp(-t/tau)) at every frame end (within 1e-9)."""
+    """drive.model = 'lag' in plant_step: x_m(t) = x_ref (1 - exp(-t/tau)) at every frame end (to 1e-9)."""
     p = replace(P, **{"drive.model": "lag"})
     tau = p.drive.lag_time_constant
     T = p.control_period

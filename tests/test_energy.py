@@ -1,8 +1,9 @@
 """Energy conservation of conservative MO motion over a fixed magnet (MODEL.md §6.6).
 
 With drag 0 (fluid.drag_coefficient = 0), rolling resistance 0 (k_r0 = gamma = 0) and static friction able to
-hold pure rolling (the required |F_fr| = (2/7)|F_mx| stays <= 0.13 N < k_frS N), the contact force does
-no work and the magnetic force F_m = (K/2) grad |h|^2 (K = force_constant, h = H/M) is conservative, so
+hold pure rolling (the required |F_fr| = (2/7)|F_mx| stays <= 0.13 N < k_frS N, N the normal load), the
+contact force does no work and the magnetic force F_m = (K/2) grad |h|^2 (K = force_constant, h = H/M) is
+conservative, so
 
     E = m x'^2 / 2 + J phi'^2 / 2 - (K / 2) |h(x)|^2        (U = -(K/2)|h|^2, since F = -grad U)
 
@@ -10,19 +11,19 @@ must be constant. The magnet is held fixed with the lag drive (command = x_m), t
 dx = x - x_m = -10 mm and rolls back and forth through the well above the magnet (amplitude 10 mm,
 ~0.7 m/s peak) for 0.4 s, with the exact force model and h = 2e-5 s.
 
-Measured (semi-implicit Euler + the regime logic): the energy error is a bounded O(h) oscillation, not a drift:
-max |E - E0| = 7.4e-4 of the peak kinetic energy at h = 2e-5 s (3.7e-3 at 1e-4 s, 3.7e-4 at 1e-5 s); at the
-turning points, where the ROLL -> REST -> ROLL switch zeroes a one-substep speed, the loss is ~4e-5 per
-0.1 s. Bounds: max |E - E0| < 1e-3 of the kinetic scale, first-order convergence in h, and |E(end) -
-E0| < 2e-4 at turning points over 0.8 s. Mutations measured by scaling the packed force constant: a wrong sign
-of F_m (repulsion, the MO runs away) gives max |E - E0| = 2.3 of the kinetic scale, a factor 2 gives 0.5, a
-factor 0.5 gives 1.0 -- all >= 500x the bound.
+Measured (semi-implicit Euler + the regime logic): the energy error is a bounded O(h) oscillation, not a
+drift: max |E - E0| = 7.4e-4 of the peak kinetic energy at h = 2e-5 s (3.7e-3 at 1e-4 s, 1.5e-3 at 4e-5 s,
+3.7e-4 at 1e-5 s). At the turning points, where the ROLL -> REST -> ROLL switch zeroes a one-substep speed,
+E - E0 = -3.8e-6, -7.7e-6, -1.2e-5 at t = 0.23, 0.47, 0.70 s (a loss of ~1.6e-5 per second).
+Bounds: max |E - E0| < 1e-3 of the kinetic scale (the brief's bound; it holds), first-order convergence
+in h, and |E - E0| < 2e-4 at turning points over 0.8 s. Mutations measured by scaling the packed force
+constant: a wrong sign of F_m (repulsion, the MO runs away) gives max |E - E0| = 2.3 of the kinetic scale,
+a factor 2 gives 0.5, a factor 0.5 gives 1.0 -- all >= 500x the bound.
 """
 
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
 from magnav_gym.params import profile, replace
 from magnav_gym.physics import plant as pl

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 
+import numba as nb
 import numpy as np
 
 from .. import metrics as _metrics
@@ -21,9 +22,11 @@ from ..params import force_scale
 from ..physics import plant as P
 from ..physics.contact import REGIME_NAMES
 from ..physics.forces import force_table
-from ..scenarios import apply_perturbation, reference_batch
+from ..metrics import accumulate
+from ..scenarios import apply_perturbation, reference_at
 from . import reward as R
-from .spaces import ObservationLayout, action_space, check_actions, setpoints
+from .reward import frame_terms
+from .spaces import OBS_BOUND, ObservationLayout, action_space, check_actions, setpoints
 
 NOISE_BLOCK = 512  # frames of camera noise drawn at once per env (same stream for any batch size)
 
@@ -46,6 +49,14 @@ class _CameraNoise:
         self.block[i] = rng.standard_normal((NOISE_BLOCK, 2))
         self.pos[i] = 0
 
+    def refill(self, mask: np.ndarray) -> None:
+        """Draw the next block for the envs in ``mask`` whose block is used up."""
+        if self.pos.max() < NOISE_BLOCK:
+            return
+        for i in np.flatnonzero((self.pos >= NOISE_BLOCK) & mask):
+            self.block[i] = self.rngs[i].standard_normal((NOISE_BLOCK, 2))
+            self.pos[i] = 0
+
     def next(self, idx: np.ndarray) -> np.ndarray:
         pos = self.pos[idx]
         for j in np.flatnonzero(pos == NOISE_BLOCK):
@@ -61,6 +72,79 @@ def episode_streams(seed: int | None) -> tuple[np.random.Generator, np.random.Ge
     """(plant rng, noise rng) of an episode seed (``None``: fresh OS entropy)."""
     plant_ss, noise_ss = np.random.SeedSequence(seed).spawn(2)
     return np.random.Generator(np.random.PCG64(plant_ss)), np.random.Generator(np.random.PCG64(noise_ss))
+
+
+# columns of the per-frame output of _frame_post
+_O_REW, _O_TRACK, _O_NORMAL, _O_RATE, _O_COST, _O_TERM, _O_TRUNC, _O_LOST, _O_FINITE, _O_N = range(10)
+
+
+@nb.njit(cache=True)
+def _encoder(v, res):
+    return v if res <= 0.0 else np.round(v / res) * res
+
+
+@nb.njit(cache=True)
+def _observe_row(out, cam, s, t, ref_row, preview_t0, prev_a, inv_scales, enc_res):
+    """One observation row in the layout of ``spaces.observation_fields`` (value / scale, clipped)."""
+    k = preview_t0.shape[0] - 1
+    vals = np.empty(out.shape[0])
+    vals[0] = cam[0]
+    vals[1] = cam[1]
+    vals[2] = _encoder(s[P.S_XM], enc_res[0])
+    vals[3] = _encoder(s[P.S_TH], enc_res[1])
+    xr, vr = reference_at(ref_row, t)
+    vals[4] = xr
+    vals[5] = vr
+    for j in range(k):
+        vals[6 + j] = reference_at(ref_row, t + preview_t0[1 + j])[0]
+    vals[6 + k] = prev_a[0]
+    vals[7 + k] = prev_a[1]
+    for j in range(out.shape[0]):
+        v = vals[j] * inv_scales[j]
+        out[j] = min(max(v, -OBS_BOUND), OBS_BOUND)
+
+
+@nb.njit(cache=True)
+def _frame_post(state, diag, a, prev_a, frame, max_frames, lost_distance, period, w, camera, camera_prev,
+                noise, noise_pos, sample, sigma, radius, latency, reference, preview_t0, inv_scales, enc_res,
+                macc, obs, out):
+    """Everything after the plant for every env: reward terms, episode end, camera, metrics, observation."""
+    for i in range(state.shape[0]):
+        d = diag[i]
+        s = state[i]
+        da2 = (a[i, 0] - prev_a[i, 0]) ** 2 + (a[i, 1] - prev_a[i, 1]) ** 2
+        tr, nf, ra, cost = frame_terms(d[P.D_E2], d[P.D_N2], d[P.D_NEXC], da2, period, w)
+        rew = tr + nf + ra
+        finite = np.isfinite(rew)
+        for j in range(s.shape[0]):
+            if not np.isfinite(s[j]):
+                finite = False
+        lost = abs(s[P.S_X] - s[P.S_XM]) > lost_distance
+        camera_prev[i, 0] = camera[i, 0]
+        camera_prev[i, 1] = camera[i, 1]
+        if sample[i]:
+            z0 = noise[i, noise_pos[i], 0]
+            z1 = noise[i, noise_pos[i], 1]
+            noise_pos[i] += 1
+            camera[i, 0] = s[P.S_X] + sigma[0] * z0
+            camera[i, 1] = s[P.S_PHI] * radius[i] + sigma[1] * z1
+        accumulate(macc[i], d, da2)
+        if finite:
+            _observe_row(obs[i], camera_prev[i] if latency else camera[i], s, frame[i] * period,
+                         reference[i], preview_t0, a[i], inv_scales, enc_res)
+        else:  # keep the env API finite; the state itself is reported in info
+            obs[i, :] = 0.0
+            rew = 0.0
+        o = out[i]
+        o[_O_REW] = rew
+        o[_O_TRACK] = tr
+        o[_O_NORMAL] = nf
+        o[_O_RATE] = ra
+        o[_O_COST] = cost
+        o[_O_TERM] = 1.0 if (lost or not finite) else 0.0
+        o[_O_TRUNC] = 1.0 if frame[i] >= max_frames else 0.0
+        o[_O_LOST] = 1.0 if lost else 0.0
+        o[_O_FINITE] = 1.0 if finite else 0.0
 
 
 class MagNavCore:
@@ -99,7 +183,13 @@ class MagNavCore:
         self._sigma = np.array([sens.position_noise, sens.rotation_noise * base.mo.radius])
         self._latency = sens.latency_frames
         self._preview_t0 = np.concatenate(([0.0], np.array(config.observation.preview_frames, float))) * self.period
-        self._all = np.arange(n)
+        self._inv_scales = 1.0 / self.layout.scales
+        self._enc_res = np.array([sens.encoder_resolution_x, sens.encoder_resolution_theta])
+        self._weights = R.weights(config.reward, self.force_scale)
+        self._lost_distance = config.termination.lost_distance
+        self._true = np.ones(n, dtype=bool)
+        self._obs_buf = np.zeros((n, len(self.layout)), dtype=np.float32)
+        self._out = np.zeros((n, _O_N))
 
     # ------------------------------------------------------------------------------------ reset
     def reset_env(self, i: int, seed: int | None, options: dict | None) -> tuple[np.ndarray, dict]:
@@ -159,36 +249,33 @@ class MagNavCore:
         P.advance(self.state, self.command, self.packed, self.reference, self.table, self.substeps,
                   self.substep, self.diag)
         self.frame += 1
-        terms, cost = R.reward_terms(self.diag, a, self.prev_action, self.period, self.config.reward,
-                                     self.force_scale)
-        rew = R.total(terms)
-        finite = np.isfinite(self.state).all(axis=1) & np.isfinite(rew)
-        lost = np.abs(self.state[:, P.S_X] - self.state[:, P.S_XM]) > self.config.termination.lost_distance
-        terminated = lost | ~finite
-        truncated = (self.frame >= self.max_frames) & ~terminated
-        all_idx = self._all
-        self.camera_prev[:] = self.camera
-        self._sample_camera(all_idx if skip is None else np.flatnonzero(~skip))
-        self.metrics.update(self.diag, a, self.prev_action)
+        n = self.num_envs
+        sample = self._true if skip is None else ~skip
+        self._noise.refill(sample)
+        out = self._out
+        _frame_post(self.state, self.diag, a, self.prev_action, self.frame, self.max_frames,
+                    self._lost_distance, self.period, self._weights, self.camera, self.camera_prev,
+                    self._noise.block, self._noise.pos, sample, self._sigma, self._radius, self._latency,
+                    self.reference, self._preview_t0, self._inv_scales, self._enc_res, self.metrics.acc,
+                    self._obs_buf, out)
         self.prev_action = a
-        obs = self._observe(all_idx)
-        if not finite.all():  # keep the last finite observation; the state itself is reported in info
-            bad = ~finite
-            obs[bad] = 0.0
-            rew = np.where(bad, 0.0, rew)
-        info = {f"reward/{k}": v for k, v in terms.items()}
-        info.update({
-            "cost": cost,
-            "normal_force": self.diag[:, P.D_N].copy(),
-            "normal_force_max": self.diag[:, P.D_NMAX].copy(),
-            "regime": self.diag[:, P.D_REG].astype(np.int64),
-            "x_ref": self.diag[:, P.D_XREF].copy(),
+        o, d = out.copy(), self.diag.copy()  # info holds views of these fresh copies
+        terminated = o[:, _O_TERM] != 0.0
+        info = {
+            "reward/tracking": o[:, _O_TRACK],
+            "reward/normal_force": o[:, _O_NORMAL],
+            "reward/action_rate": o[:, _O_RATE],
+            "cost": o[:, _O_COST],
+            "normal_force": d[:, P.D_N],
+            "normal_force_max": d[:, P.D_NMAX],
+            "regime": d[:, P.D_REG].astype(np.int64),
+            "x_ref": d[:, P.D_XREF],
             "state": self.state.copy(),
-            "step_log": self.diag.copy(),
-            "lost": lost,
-            "nonfinite": ~finite,
-        })
-        return obs, rew, terminated, truncated, info
+            "step_log": d,
+            "lost": o[:, _O_LOST] != 0.0,
+            "nonfinite": o[:, _O_FINITE] == 0.0,
+        }
+        return self._obs_buf.copy(), o[:, _O_REW], terminated, (o[:, _O_TRUNC] != 0.0) & ~terminated, info
 
     def episode_metrics(self, idx=slice(None)) -> dict[str, np.ndarray]:
         """``metrics.KEYS`` of the episodes so far (arrays over ``idx``)."""
@@ -200,30 +287,13 @@ class MagNavCore:
         self.camera[idx, 0] = self.state[idx, P.S_X] + self._sigma[0] * z[:, 0]
         self.camera[idx, 1] = self.state[idx, P.S_PHI] * self._radius[idx] + self._sigma[1] * z[:, 1]
 
-    def _encoders(self, idx: np.ndarray) -> np.ndarray:
-        enc = self.state[idx][:, [P.S_XM, P.S_TH]]
-        s = self.base_params.sensor
-        if s.encoder_resolution_x > 0:
-            enc[:, 0] = np.round(enc[:, 0] / s.encoder_resolution_x) * s.encoder_resolution_x
-        if s.encoder_resolution_theta > 0:
-            enc[:, 1] = np.round(enc[:, 1] / s.encoder_resolution_theta) * s.encoder_resolution_theta
-        return enc
-
     def _observe(self, idx: np.ndarray) -> np.ndarray:
-        cam = self.camera_prev[idx] if self._latency else self.camera[idx]
-        t = self.frame[idx] * self.period
-        n = len(idx)
-        k = len(self._preview_t0) - 1
-        raw = np.empty((n, len(self.layout)))
-        raw[:, 0:2] = cam
-        raw[:, 2:4] = self._encoders(idx)
-        times = t[:, None] + self._preview_t0[None, :]
-        xs, vs = reference_batch(self.reference[idx], times)
-        raw[:, 4] = xs[:, 0]
-        raw[:, 5] = vs[:, 0]
-        raw[:, 6:6 + k] = xs[:, 1:]
-        raw[:, 6 + k:] = self.prev_action[idx]
-        return np.clip(raw / self.layout.scales, -10.0, 10.0).astype(np.float32)
+        obs = np.empty((len(idx), len(self.layout)), dtype=np.float32)
+        for row, i in enumerate(idx):
+            _observe_row(obs[row], self.camera_prev[i] if self._latency else self.camera[i], self.state[i],
+                         self.frame[i] * self.period, self.reference[i], self._preview_t0,
+                         self.prev_action[i], self._inv_scales, self._enc_res)
+        return obs
 
     def true_state(self, i: int) -> dict[str, float]:
         d = dict(zip(P.STATE_FIELDS, self.state[i].tolist()))

@@ -150,11 +150,10 @@ class MagNavEnv(gym.Env):
             raise RuntimeError("call reset() before step() (and after an episode ended)")
         obs, rew, term, trunc, info = self.core.step(np.reshape(action, (1, 2)))
         terminated, truncated = bool(term[0]), bool(trunc[0])
-        out = {k: (v[0] if isinstance(v, np.ndarray) else v) for k, v in info.items()}
-        for k in ("regime",):
-            out[k] = int(out[k])
-        for k in ("lost", "nonfinite"):
-            out[k] = bool(out[k])
+        out = {k: v[0] for k, v in info.items()}
+        out["regime"] = int(out["regime"])
+        out["lost"] = bool(out["lost"])
+        out["nonfinite"] = bool(out["nonfinite"])
         if terminated or truncated:
             out["metrics"] = {k: float(v[0]) for k, v in self.core.episode_metrics([0]).items()}
             self._needs_reset = True

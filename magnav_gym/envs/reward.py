@@ -13,10 +13,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numba as nb
 import numpy as np
 
 from ..params import ParameterError
-from ..physics.plant import D_E2, D_N2, D_NEXC
 
 TERMS = ("tracking", "normal_force", "action_rate")
 
@@ -45,18 +45,16 @@ class RewardParams:
                 raise ParameterError(f"reward.{k} = {v}: must be > 0")
 
 
-def reward_terms(diag: np.ndarray, actions: np.ndarray, prev_actions: np.ndarray, period: float,
-                 p: RewardParams, force_scale: float) -> tuple[dict[str, np.ndarray], np.ndarray]:
-    """(terms, cost) for a batch: each term and the cost have shape (N,). ``force_scale`` is 1 in Profile P."""
-    ns = p.normal_scale * force_scale
-    terms = {
-        "tracking": -p.tracking_weight * diag[:, D_E2] / (period * p.error_scale**2),
-        "normal_force": -p.normal_weight * diag[:, D_N2] / (period * ns * ns),
-        "action_rate": -p.action_rate_weight * np.sum((actions - prev_actions) ** 2, axis=1),
-    }
-    cost = diag[:, D_NEXC] / (period * ns)
-    return terms, cost
+def weights(p: RewardParams, force_scale: float) -> np.ndarray:
+    """(w_e, e_s, w_N, N_s, w_u) as the kernel takes them; N_s scaled by the profile's force scale."""
+    return np.array([p.tracking_weight, p.error_scale, p.normal_weight, p.normal_scale * force_scale,
+                     p.action_rate_weight])
 
 
-def total(terms: dict[str, np.ndarray]) -> np.ndarray:
-    return terms["tracking"] + terms["normal_force"] + terms["action_rate"]
+@nb.njit(cache=True)
+def frame_terms(e2_int, n2_int, n_excess_int, da2, period, w):
+    """(tracking, normal_force, action_rate, cost) of one env for one frame (formulas above)."""
+    tracking = -w[0] * e2_int / (period * w[1] * w[1])
+    normal = -w[2] * n2_int / (period * w[3] * w[3])
+    rate = -w[4] * da2
+    return tracking, normal, rate, n_excess_int / (period * w[3])

@@ -48,18 +48,23 @@ def action_space() -> spaces.Box:
 
 def check_actions(actions: np.ndarray) -> np.ndarray:
     """Float64 copy of a (N, 2) action batch, clipped to [-1, 1]; NaN/inf raise with a clear message."""
-    a = np.asarray(actions, dtype=np.float64)
-    if not np.all(np.isfinite(a)):
+    a = np.array(actions, dtype=np.float64)
+    if not np.isfinite(a).all():
         bad = np.argwhere(~np.isfinite(a))[0]
         raise ValueError(f"action contains a non-finite value {a[tuple(bad)]!r} at index {tuple(bad)}: "
                          "actions must be finite numbers in [-1, 1] (a diverged policy?)")
-    return np.clip(a, -1.0, 1.0)
+    np.minimum(a, 1.0, out=a)
+    np.maximum(a, -1.0, out=a)
+    return a
 
 
 def setpoints(a: np.ndarray, previous: np.ndarray, p: ActionParams) -> np.ndarray:
     """(N, 2) drive setpoints for clipped actions ``a`` and the previous setpoints."""
     if p.mode == "absolute":
-        return a * np.array([p.x_range, p.theta_range])
+        sp = a.copy()
+        sp[:, 0] *= p.x_range
+        sp[:, 1] *= p.theta_range
+        return sp
     sp = previous + a * np.array([p.x_step, p.theta_step])
     return np.clip(sp, [-p.x_range, -p.theta_range], [p.x_range, p.theta_range])
 
