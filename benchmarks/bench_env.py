@@ -85,9 +85,10 @@ class Bench:
 
     def calibrate(self, target_seconds: float, warmup_seconds: float) -> None:
         """Warm up (compile, caches, first resets) and choose the call count for ~target_seconds."""
-        n, elapsed = 1, self.run(1)  # first call: compile / lazy init
+        self.run(1)  # first call: compile / lazy init; not used for calibration
+        n, elapsed = 1, self.run(1)
         while elapsed < warmup_seconds:
-            n = max(n * 2, int(n * warmup_seconds / max(elapsed, 1e-6) * 1.2))
+            n = max(n * 2, min(n * 64, int(n * warmup_seconds / max(elapsed, 1e-6) * 1.2)))
             elapsed = self.run(n)
         self.calls = max(1, int(round(n * target_seconds / elapsed)))
 

@@ -267,13 +267,6 @@ def test_kelvin_voigt_converges_to_constraint():
     np.testing.assert_allclose(pen, dg_k[:, pl.D_N] / pk.contact.stiffness, rtol=0.05)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "BUG contact.py mo_tangential_step lines 108-112: on the ROLL -> SLIP transition the slip direction set "
-    "from the saturated friction (slip_dir = -sgn(F_fr)) is overwritten by sgn(x' - r phi'), which in ROLL "
-    "is only round-off (phi' = x'/r; with fastmath 'contract' the fma residual is nonzero for ~half the "
-    "inputs). "
-    "Then kinetic friction is applied along F_a, the step locks back into ROLL with F_fr = +k_frD N although "
-    "the required friction exceeds k_frS N."))
 def test_roll_to_slip_direction():
     """A rolling MO (x' = r phi' > 0) hit by F_a = 3 uN at N = 1 uN needs |F_fr| = 0.97 uN > k_frS N to keep
     rolling, so it must SLIP forward (contact point faster than r phi'): regime SLIP, F_fr = -F_kin < 0

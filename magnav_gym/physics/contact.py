@@ -108,10 +108,8 @@ def mo_tangential_step(x, xd, phi, phid, regime, f_a, t_a, n, m, inertia, r, k_s
         slip_dir = -_sgn(f_fr)  # the contact point slides against the saturated friction
     # SLIP: kinetic friction opposes the slip velocity
     vs = xd - r * phid
-    if vs != 0.0:
-        slip_dir = _sgn(vs)
-    elif slip_dir == 0.0:
-        slip_dir = _sgn(f_a)
+    if slip_dir == 0.0:  # not just broken out of ROLL (there vs is only round-off)
+        slip_dir = _sgn(vs) if vs != 0.0 else _sgn(f_a)
     f_fr = -slip_dir * kinetic_friction(abs(vs), n, k_d, b1n, b3n)
     xd_new = xd + h * (f_a + f_fr) / m
     drive = -r * f_fr + t_a
