@@ -7,9 +7,10 @@ Prints figures as it goes and a Markdown table at the end (paste into a README).
 targets (MagNav-v0 >= 2x HalfCheetah-v5 steps/s, vector env >= 200 000 env-steps/s) are printed next to the
 measurements with "ok" / "below target".
 
-Method: all envs run in this one process. Random actions are pre-sampled outside the timed loop (``Box.sample``
-costs ~20 us, more than some of the steps measured). Each env is stepped with ``env.step(a)`` and
-``env.reset()`` when terminated or truncated; resets count in the loop time, as a user would experience them.
+Method: all envs run in this one process. Random actions are pre-sampled outside the timed loop
+(``Box.sample`` costs ~20 us, more than some of the steps measured). Each env is stepped with
+``env.step(a)`` and ``env.reset()`` when terminated or truncated; resets count in the loop time, as a user
+would experience them.
 After a warm-up, each throughput figure is repeated (3x by default) and the repeats are interleaved across
 the benchmarks (round r of every benchmark, then round r + 1), so that slow phases of a noisy machine hit
 all of them alike; the median and the spread (min-max) are printed, and ratios are formed per round.
@@ -76,6 +77,7 @@ class Bench:
     extra: dict[str, Callable[[float, int], float]] = field(default_factory=dict)
     calls: int = 0
     results: list[float] = field(default_factory=list)
+    cpu_per_wall: list[float] = field(default_factory=list)
     extra_results: dict[str, list[float]] = field(default_factory=dict)
 
     def figure(self, elapsed: float, calls: int) -> float:
@@ -90,10 +92,12 @@ class Bench:
         while elapsed < warmup_seconds:
             n = max(n * 2, min(n * 64, int(n * warmup_seconds / max(elapsed, 1e-6) * 1.2)))
             elapsed = self.run(n)
-        self.calls = max(1, int(round(n * target_seconds / elapsed)))
+        self.calls = max(1, getattr(self, "min_calls", 1), int(round(n * target_seconds / elapsed)))
 
     def repeat_once(self) -> float:
+        c0 = time.process_time()
         elapsed = self.run(self.calls)
+        self.cpu_per_wall.append((time.process_time() - c0) / elapsed)
         v = self.figure(elapsed, self.calls)
         self.results.append(v)
         for name, fn in self.extra.items():
@@ -109,6 +113,23 @@ def spread_text(values: list[float], fmt: Callable[[float], str] = fmt_num) -> s
     med, lo, hi = summary(values)
     pct = 100.0 * (hi - lo) / med if med else float("nan")
     return f"{fmt(med)} (min-max {fmt(lo)}-{fmt(hi)}, {pct:.0f} %, n={len(values)})"
+
+
+def cpu_jiffies() -> tuple[int, int] | None:
+    """(total, steal) jiffies of all CPUs from /proc/stat, or None off Linux."""
+    try:
+        with open("/proc/stat") as fh:
+            v = [int(x) for x in fh.readline().split()[1:]]
+    except (OSError, ValueError):
+        return None
+    return sum(v[:8]), (v[7] if len(v) > 7 else 0)
+
+
+def load_average() -> str:
+    try:
+        return " ".join(f"{x:.2f}" for x in os.getloadavg())
+    except OSError:
+        return "n/a"
 
 
 # ------------------------------------------------------------------------------------------------ envs
@@ -144,8 +165,16 @@ def vector_env_bench(quick: bool) -> tuple[Bench, object]:
 
     import magnav_gym  # noqa: F401
 
+    t0 = time.perf_counter()
     venv = gym.make_vec("MagNav-v0", num_envs=N_VEC, vectorization_mode="vector_entry_point")
+    t_make = time.perf_counter() - t0
     venv.reset(seed=0)
+    t_reset = time.perf_counter() - t0 - t_make
+    t0 = time.perf_counter()
+    venv.reset(seed=0)
+    t_reset2 = time.perf_counter() - t0
+    core = getattr(getattr(venv, "unwrapped", venv), "core", None)
+    episode = int(core.max_frames) if core is not None else int(gym.spec("MagNav-v0").max_episode_steps)
     k = 32 if quick else 128
     actions = np.random.default_rng(0).uniform(-1.0, 1.0, size=(k, N_VEC, 2)).astype(np.float32)
     state = {"i": 0, "done": 0}
@@ -165,6 +194,10 @@ def vector_env_bench(quick: bool) -> tuple[Bench, object]:
 
     b = Bench("vec", f"MagNav-v0 vector env, {N_VEC} envs (make_vec vector_entry_point)", "env-steps/s", run,
               units_per_call=N_VEC)
+    # every episode has the same horizon, so all envs truncate (and autoreset) on the same step: a repeat of
+    # at least episode + 1 steps holds one such burst, as training does (quick mode may miss it)
+    b.min_calls = 1 if quick else episode + 1  # type: ignore[attr-defined]
+    state.update(make_s=t_make, reset_s=t_reset, reset2_s=t_reset2, episode=episode)
     b.env_state = state  # type: ignore[attr-defined]
     return b, venv
 
@@ -283,7 +316,8 @@ def first_call(label: str, env_extra: dict | None = None) -> dict:
     print(f"  [{label}] import magnav_gym {r['import_s'] * 1e3:.1f} ms (numba imported: "
           f"{r['numba_imported_by_import']}); first make {r['make_s']:.3f} s, make+reset "
           f"{r['make_reset_s']:.3f} s, make+reset+step {r['make_reset_step_s']:.3f} s; second step "
-          f"{r['second_step_s'] * 1e6:.0f} us; force table build {r['table_build_s'] * 1e3:.1f} ms; numba cache: "
+          f"{r['second_step_s'] * 1e6:.0f} us; force table build {r['table_build_s'] * 1e3:.1f} ms; "
+          "numba cache: "
           f"{r['cache_state']} (hits {r['cache_hits']}, misses {r['cache_misses']}); subprocess wall "
           f"{wall:.2f} s")
     if r["missed"]:
@@ -317,11 +351,15 @@ def machine_info() -> dict[str, str]:
         mj = "not installed"
     import magnav_gym
 
+    try:
+        layer = numba.threading_layer()  # known once a parallel kernel has run
+    except ValueError:
+        layer = f"configured {numba.config.THREADING_LAYER}"
     return {
         "platform": platform.platform(),
         "cpu": cpu,
         "cores": f"{os.cpu_count()} logical ({affinity} usable), numba threads {numba.get_num_threads()} "
-                 f"({numba.config.THREADING_LAYER} layer)",
+                 f"({layer} threading layer)",
         "python": platform.python_version(),
         "numpy": np.__version__,
         "numba": numba.__version__,
@@ -335,18 +373,27 @@ def machine_info() -> dict[str, str]:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--quick", action="store_true", help="fewer repeats and shorter loops (smoke test, < 60 s)")
+    ap.add_argument("--quick", action="store_true",
+                    help="fewer repeats and shorter loops (smoke test, < 60 s)")
     ap.add_argument("--repeats", type=int, default=None, help="timed repeats per figure (default 3; quick 2)")
     ap.add_argument("--seconds", type=float, default=None,
                     help="target seconds per repeat (default 1.5; quick 0.2)")
-    ap.add_argument("--no-cold", action="store_true",
-                    help="skip the extra first-call run against an empty temporary numba cache (full mode only)")
+    ap.add_argument("--cold-cache", action="store_true",
+                    help="add a third first-call run against an empty temporary NUMBA_CACHE_DIR (true "
+                         "first install: every kernel compiled; can take minutes; the package's own cache "
+                         "is untouched)")
     args = ap.parse_args(argv)
     quick = args.quick
     repeats = args.repeats or (2 if quick else 3)
-    seconds = args.seconds or (0.2 if quick else 1.5)
-    warmup = 0.05 if quick else 0.3
+    seconds = args.seconds or (0.15 if quick else 1.5)
+    warmup = 0.03 if quick else 0.3
     t_start = time.perf_counter()
+    phases: list[tuple[str, float]] = []
+
+    def phase(name: str, since: list[float] = [t_start]) -> None:
+        now = time.perf_counter()
+        phases.append((name, now - since[0]))
+        since[0] = now
 
     import gymnasium as gym
 
@@ -357,10 +404,11 @@ def main(argv: list[str] | None = None) -> int:
     print("First-call cost (fresh subprocess each):")
     first_runs = [first_call("run 1"), first_call("run 2")]
     cold_run = None
-    if not quick and not args.no_cold:
+    if args.cold_cache:
         with tempfile.TemporaryDirectory(prefix="bench_numba_cache_") as tmp:
             cold_run = first_call("empty cache (NUMBA_CACHE_DIR=tmp)", {"NUMBA_CACHE_DIR": tmp})
     print()
+    phase("first-call subprocesses")
 
     # --- 1-5: throughput, interleaved -------------------------------------------------------------------
     t0 = time.perf_counter()
@@ -394,18 +442,31 @@ def main(argv: list[str] | None = None) -> int:
         benches.append(b)
         kernel_infos[b.key] = info
     by_key = {b.key: b for b in benches}
+    phase("env creation")
 
     print("Warm-up and calibration:")
     for b in benches:
         b.calibrate(seconds, warmup)
         print(f"  {b.what}: {b.calls} calls per repeat")
     print()
+    phase("warm-up + calibration")
+    load_before, jiffies_before = load_average(), cpu_jiffies()
     for r in range(repeats):
         print(f"Round {r + 1}/{repeats}:")
         for b in benches:
             v = b.repeat_once()
             ex = "".join(f", {k} {fmt_num(vals[-1])}" for k, vals in b.extra_results.items())
-            print(f"  {b.what}: {fmt_num(v)} {b.unit}{ex}")
+            print(f"  {b.what}: {fmt_num(v)} {b.unit}{ex} (cpu/wall {b.cpu_per_wall[-1]:.2f})")
+    jiffies_after = cpu_jiffies()
+    steal = float("nan")
+    if jiffies_before and jiffies_after and jiffies_after[0] > jiffies_before[0]:
+        steal = 100.0 * (jiffies_after[1] - jiffies_before[1]) / (jiffies_after[0] - jiffies_before[0])
+    contention = (f"load average {load_before} before / {load_average()} after the timed rounds; "
+                  f"hypervisor steal {steal:.0f} % of CPU time during them")
+    phase("timed rounds")
+    print(f"Machine load: {contention}")
+    print("  (cpu/wall = process CPU time / wall time of the loop: ~1 for a single-threaded loop that had a "
+          "core to itself; lower means it was preempted)")
     print()
 
     rows: list[tuple[str, str, str, str]] = []
@@ -424,12 +485,14 @@ def main(argv: list[str] | None = None) -> int:
         st = b.env_state  # type: ignore[attr-defined]
         print(f"  {b.what}: {spread_text(b.results)} {b.unit}")
         med, lo, hi = summary(b.results)
-        add(b.what, fmt_rate(med), b.unit, f"min-max {fmt_rate(lo)}-{fmt_rate(hi)}; {st['resets']} resets in loop")
+        add(b.what, fmt_rate(med), b.unit, f"min-max {fmt_rate(lo)}-{fmt_rate(hi)}; {st['resets']} resets in "
+            f"loop; cpu/wall {statistics.median(b.cpu_per_wall):.2f}")
     if "cheetah" in by_key:
         rv = ratio_values("magnav", "cheetah")
         med, lo, hi = summary(rv)
         verdict = "ok" if med >= HALF_CHEETAH_TARGET else "below target"
-        print(f"  ratio MagNav-v0 / HalfCheetah-v5: {spread_text(rv)} (target >= {HALF_CHEETAH_TARGET:g}x: {verdict})")
+        print(f"  ratio MagNav-v0 / HalfCheetah-v5: {spread_text(rv)} "
+              f"(target >= {HALF_CHEETAH_TARGET:g}x: {verdict})")
         add("ratio MagNav-v0 / HalfCheetah-v5", f"{med:.2f}", "x",
             f"per-round min-max {lo:.2f}-{hi:.2f}; target >= {HALF_CHEETAH_TARGET:g}x: {verdict}")
     else:
@@ -445,9 +508,18 @@ def main(argv: list[str] | None = None) -> int:
     done = b.env_state["done"]  # type: ignore[attr-defined]
     print(f"  {b.what}: {spread_text(b.results)} {b.unit} (target >= {VECTOR_TARGET:,.0f}: {verdict})")
     add(b.what, fmt_rate(med), b.unit, f"min-max {fmt_rate(lo)}-{fmt_rate(hi)}; target >= "
-        f"{VECTOR_TARGET:,.0f}: {verdict}; {done} episode ends (internal autoreset)")
+        f"{VECTOR_TARGET:,.0f}: {verdict}; {done} episode ends (internal autoreset); cpu/wall "
+        f"{statistics.median(b.cpu_per_wall):.2f}")
     vec_per_single = [x / y for x, y in zip(b.results, by_key["magnav"].results)]
     print(f"  vector env / single env: {spread_text(vec_per_single)} x")
+    st = b.env_state  # type: ignore[attr-defined]
+    burst = "include" if b.calls > st["episode"] else "do NOT include"
+    print(f"  vector env: {b.calls} steps per repeat (repeats {burst} the synchronous truncation + "
+          f"autoreset of all {N_VEC} envs every {st['episode'] + 1} steps); make_vec {st['make_s']:.2f} s, "
+          f"first reset {st['reset_s']:.2f} s, second reset {st['reset2_s']:.2f} s")
+    add(f"MagNav-v0 vector env, reset() of all {N_VEC} envs", f"{st['reset2_s'] * 1e3:.0f}", "ms",
+        f"second reset (first {st['reset_s'] * 1e3:.0f} ms); make_vec {st['make_s'] * 1e3:.0f} ms; "
+        f"timed repeats {burst} one autoreset burst")
 
     for key in ("kernel1", "kernel1024"):
         b = by_key[key]
@@ -461,10 +533,12 @@ def main(argv: list[str] | None = None) -> int:
               f"({info['substeps']} substeps of {info['period'] / info['substeps'] * 1e6:.0f} us per call); "
               f"MO x travelled over {travel:.1f} mm")
         add(b.what, fmt_num(med), b.unit,
-            f"min-max {fmt_num(lo)}-{fmt_num(hi)}; = {rt:,.0f}x real time per env")
-        add(f"plant.advance kernel, N={info['state'].shape[0]}, per substep", fmt_num(nmed), "ns / substep / env",
-            f"min-max {fmt_num(nlo)}-{fmt_num(nhi)}; {info['substeps']} substeps per {info['period'] * 1e3:.1f} ms "
-            f"call; MO x range {travel:.1f} mm")
+            f"min-max {fmt_num(lo)}-{fmt_num(hi)}; = {rt:,.0f}x real time per env; cpu/wall "
+            f"{statistics.median(b.cpu_per_wall):.2f}")
+        add(f"plant.advance kernel, N={info['state'].shape[0]}, per substep", fmt_num(nmed),
+            "ns / substep / env",
+            f"min-max {fmt_num(nlo)}-{fmt_num(nhi)}; {info['substeps']} substeps per "
+            f"{info['period'] * 1e3:.1f} ms call; MO x range {travel:.1f} mm")
     print()
 
     # first-call rows
@@ -493,15 +567,19 @@ def main(argv: list[str] | None = None) -> int:
     tm_current, tm_peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     del tm_venv
+    phase("memory")
+    envs_run = ", ".join(name for key, name in (("pendulum", "Pendulum"), ("cheetah", "HalfCheetah"),
+                                                 ("magnav", "MagNav")) if key in by_key)
     maxrss_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     child_kib = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     print(f"Memory: peak RSS of this process {maxrss_kib / 1024:.0f} MiB (ru_maxrss {maxrss_kib} KiB, after "
           f"everything above); largest first-call subprocess {child_kib / 1024:.0f} MiB")
-    print(f"  tracemalloc, vector env ({N_VEC} envs) creation + reset + 50 steps: peak {tm_peak / 2**20:.1f} MiB, "
+    print(f"  tracemalloc, vector env ({N_VEC} envs) creation + reset + 50 steps: peak "
+          f"{tm_peak / 2**20:.1f} MiB, "
           f"still held at the end {tm_current / 2**20:.1f} MiB (Python allocations only: Python objects and "
           "NumPy buffers; not numba/LLVM or other C-level allocations)")
     add("peak RSS, this process (ru_maxrss)", f"{maxrss_kib / 1024:.0f}", "MiB",
-        f"after all of the above (Pendulum, HalfCheetah, MagNav envs, {N_VEC}-env vector env, kernels)")
+        f"after all of the above ({envs_run} envs, {N_VEC}-env vector env, kernels)")
     add("peak RSS, fresh first-call subprocess", f"{child_kib / 1024:.0f}", "MiB",
         "import + gym.make + reset + step (RUSAGE_CHILDREN)")
     add(f"tracemalloc peak, vector env ({N_VEC}) creation + 50 steps", f"{tm_peak / 2**20:.1f}", "MiB",
@@ -518,8 +596,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"| {what} | {fig} | {unit} | {note.replace('|', '/')} |")
     print()
     print("Machine: " + "; ".join(f"{k} {v}" for k, v in mi.items()))
-    print(f"(import magnav_gym in this process after gymnasium: {t_import_here * 1e3:.1f} ms; script wall time "
-          f"{total:.0f} s)")
+    print(f"Load: {contention}")
+    print(f"(import magnav_gym in this process after gymnasium: {t_import_here * 1e3:.1f} ms; "
+          "script wall time "
+          f"{total:.0f} s: " + ", ".join(f"{k} {v:.0f} s" for k, v in phases) + ")")
     for e in envs:
         e.close()
     return 0

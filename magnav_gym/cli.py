@@ -111,6 +111,13 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--seed", type=int, default=0)
     r.add_argument("--seconds", type=float, default=None, help="horizon (default: the scenario's)")
     r.add_argument("--out", default="runs/demo", help="output folder")
+    e = sub.add_parser("evaluate", help="evaluate a policy (scripted name or SB3 .zip) on sampled plants")
+    e.add_argument("--policy", required=True, help="mode1 | mode2 | mode3 | path/to/model.zip")
+    e.add_argument("--scenario", default="mc")
+    e.add_argument("--config", default=None, help="a YAML env config (overrides --scenario)")
+    e.add_argument("--episodes", type=int, default=100)
+    e.add_argument("--seed", type=int, default=7)
+    e.add_argument("--out", default=None, help="output folder (default results/eval-<policy>-<scenario>)")
     args = ap.parse_args(argv)
     from magnav_gym.config import ConfigError
     from magnav_gym.params import ParameterError
@@ -120,7 +127,14 @@ def main(argv: list[str] | None = None) -> int:
             if args.seconds is not None and not (math.isfinite(args.seconds) and args.seconds > 0):
                 ap.error(f"--seconds {args.seconds}: must be > 0")
             run_episode(args.scenario, args.seed, args.seconds, args.out, args.config)
-    except (ConfigError, ParameterError) as exc:
+        elif args.cmd == "evaluate":
+            from magnav_gym.experiments.evaluate import evaluate
+
+            if args.episodes < 1:
+                ap.error(f"--episodes {args.episodes}: need at least 1")
+            out = args.out or f"results/eval-{Path(args.policy).stem}-{args.scenario}"
+            evaluate(args.policy, args.scenario, args.episodes, args.seed, out, args.config)
+    except (ConfigError, ParameterError, ValueError, FileNotFoundError) as exc:
         print(f"magnav: error: {exc}", file=sys.stderr)
         return 2
     return 0

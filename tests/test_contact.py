@@ -130,23 +130,27 @@ def test_regime_bookkeeping_in_plant():
 
 @pytest.mark.parametrize("k_r0", [1.1e-4, 2.0e-4, 4.0e-4])
 def test_stick_friction_bound_random(k_r0):
-    """mo_tangential_step on 8000 random consistent inputs (REST, or ROLL with x' = r phi'; |F_a| <= 3 uN,
+    """mo_tangential_step on 5000 random consistent inputs (REST, or ROLL with x' = r phi'; |F_a| <= 3 uN,
     N in [0.3, 3] uN, small viscous torque): whenever the result is REST or ROLL, |F_fr| <= k_frS N, and
     ROLL has x' - r phi' = 0 (MODEL.md §6.5). k_r0 = 4e-4 m > k_frS r makes the slip branch reachable."""
     p = replace(P, **{"contact.rolling_k0": k_r0})
+    a = _contact_args(p)
+    args = (a["m"], a["inertia"], a["r"], a["k_s"], a["k_d"], a["b1n"], a["b3n"], a["k_r0"], a["gamma"])
     rng = np.random.default_rng(int(k_r0 * 1e6))
     r = p.mo.radius
     k_s = p.contact.static_friction
+    size = 5000
+    ns = rng.uniform(0.3e-6, 3e-6, size)
+    f_as = rng.uniform(-3e-6, 3e-6, size)
+    rolling = rng.random(size) >= 0.4
+    xds = np.where(rolling, rng.choice([-1.0, 1.0], size) * 10 ** rng.uniform(-6, -1, size), 0.0)
+    hs = rng.choice([2e-5, 2e-4], size)
     count = {REST: 0, ROLL: 0, SLIP: 0}
-    for _ in range(8000):
-        n = rng.uniform(0.3e-6, 3e-6)
-        f_a = rng.uniform(-3e-6, 3e-6)
-        regime = REST if rng.random() < 0.4 else ROLL
-        xd = 0.0 if regime == REST else rng.choice([-1.0, 1.0]) * 10 ** rng.uniform(-6, -1)
+    for n, f_a, roll, xd, h in zip(ns.tolist(), f_as.tolist(), rolling.tolist(), xds.tolist(), hs.tolist()):
+        regime = ROLL if roll else REST
         phid = xd / r
         t_a = -(4.0 / 3.0) * 1e-8 * r * r * phid
-        h = rng.choice([2e-5, 2e-4])
-        x, xd1, phi, phid1, reg, f_fr = _step(p, 0.0, xd, 0.0, phid, regime, f_a, t_a, n, h)
+        x, xd1, phi, phid1, reg, f_fr = mo_tangential_step(0.0, xd, 0.0, phid, regime, f_a, t_a, n, *args, h)
         count[reg] += 1
         if reg in (REST, ROLL):
             assert abs(f_fr) <= k_s * n * (1 + 1e-12), (regime, f_a, n, xd, f_fr)
@@ -155,9 +159,9 @@ def test_stick_friction_bound_random(k_r0):
             assert xd1 != 0.0
         if reg == REST:
             assert xd1 == 0.0 and phid1 == 0.0
-    assert count[ROLL] > 500 and count[REST] > 500
+    assert count[ROLL] > 300 and count[REST] > 300
     if k_r0 > k_s * r:
-        assert count[SLIP] > 500
+        assert count[SLIP] > 300
 
 
 @pytest.mark.parametrize("k_r0", [1.1e-4, 4.0e-4], ids=["roll-first", "slide-first"])

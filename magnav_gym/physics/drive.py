@@ -35,18 +35,33 @@ def position_controller(q_ref, q, qd, kp, kd, u_max):
 
 
 @nb.njit(cache=True, fastmath=_FM)
-def dc_motor_step(q, qd, i, u, h, inductance, resistance, k_e, k_m, eta, inertia, b, ratio):
-    """One substep of a DC motor driven by voltage u. Returns (q, q', i)."""
-    w = qd / ratio
-    i_new = (i + h / inductance * (u - k_e * w)) / (1.0 + h * resistance / inductance)
-    w_new = (w + h / inertia * eta * k_m * i_new) / (1.0 + h * b / inertia)
-    qd_new = w_new * ratio
+def dc_motor_coefficients(h, inductance, resistance, k_e, k_m, eta, inertia, b, ratio):
+    """The substep-invariant coefficients of ``dc_motor_advance`` (computed once per frame)."""
+    return (h / inductance, 1.0 / (1.0 + h * resistance / inductance), k_e / ratio,
+            h / inertia * eta * k_m, 1.0 / (1.0 + h * b / inertia), ratio)
+
+
+@nb.njit(cache=True, fastmath=_FM)
+def dc_motor_advance(q, qd, i, u, h, c):
+    """One substep with precomputed coefficients ``c`` (see ``dc_motor_step``). Returns (q, q', i)."""
+    i_new = (i + c[0] * (u - c[2] * qd)) * c[1]
+    qd_new = (qd + c[3] * c[5] * i_new) * c[4]
     # flush values decaying toward zero before they turn subnormal (several times slower arithmetic)
     if abs(i_new) < 1e-200:
         i_new = 0.0
     if abs(qd_new) < 1e-200:
         qd_new = 0.0
     return q + h * qd_new, qd_new, i_new
+
+
+@nb.njit(cache=True, fastmath=_FM)
+def dc_motor_step(q, qd, i, u, h, inductance, resistance, k_e, k_m, eta, inertia, b, ratio):
+    """One substep of a DC motor driven by voltage u. Returns (q, q', i).
+
+    i+ = (i + h/L (u - k_e w)) / (1 + h R/L);  w+ = (w + h/J eta k_m i+) / (1 + h b/J);  q+ = q + h ratio w+.
+    """
+    c = dc_motor_coefficients(h, inductance, resistance, k_e, k_m, eta, inertia, b, ratio)
+    return dc_motor_advance(q, qd, i, u, h, c)
 
 
 @nb.njit(cache=True, fastmath=_FM)

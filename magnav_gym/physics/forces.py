@@ -108,9 +108,8 @@ class ForceTable:
         outside the dx range."""
         dx_b, th_b = np.broadcast_arrays(np.asarray(dx, float), np.asarray(theta, float))
         out = np.empty(dx_b.shape + (2,))
-        flat_dx, flat_th, flat_out = dx_b.reshape(-1), th_b.reshape(-1), out.reshape(-1, 2)
-        for i in range(flat_dx.size):
-            flat_out[i, 0], flat_out[i, 1] = table_lookup(self.data, self.meta, flat_dx[i], flat_th[i])
+        table_lookup_many(self.data, self.meta, np.ascontiguousarray(dx_b).reshape(-1),
+                          np.ascontiguousarray(th_b).reshape(-1), out.reshape(-1, 2))
         return out
 
 
@@ -167,6 +166,13 @@ def table_lookup(data, meta, dx, theta):
     gx = w00 * data[j, i, 0] + w01 * data[j, i + 1, 0] + w10 * data[j + 1, i, 0] + w11 * data[j + 1, i + 1, 0]
     gz = w00 * data[j, i, 1] + w01 * data[j, i + 1, 1] + w10 * data[j + 1, i, 1] + w11 * data[j + 1, i + 1, 1]
     return gx, gz
+
+
+@nb.njit(cache=True, fastmath=_FM)
+def table_lookup_many(data, meta, dx, theta, out):
+    """``table_lookup`` over arrays: out[k] = (G_x, G_z) at (dx[k], theta[k])."""
+    for k in range(dx.shape[0]):
+        out[k, 0], out[k, 1] = table_lookup(data, meta, dx[k], theta[k])
 
 
 # ---------------------------------------------------------------------------------------------- drag

@@ -33,7 +33,7 @@ import numpy as np
 from ..params import PlantParams
 from . import contact as _c
 from .contact import kelvin_voigt_step, mo_tangential_step, normal_constraint, reported_regime
-from .drive import dc_motor_step, lag_step, position_controller
+from .drive import dc_motor_advance, dc_motor_coefficients, lag_step, position_controller
 from .forces import (DRAG_LINEAR, DRAG_SCHILLER_NAUMANN, ForceTable, drag_coefficient, force_table,
                      half_grad_h2_xz, table_lookup, wall_factor)
 
@@ -146,39 +146,13 @@ def reference_array(n: int, amplitude: float = 0.0, omega: float = 0.0, phase: f
 
 
 @nb.njit(cache=True, fastmath=_FM, inline="always")
-def _reference(ref, i, t):
-    v = ref[i, 0]
-    for k in range(N_REF_COMPONENTS):
-        a = ref[i, 1 + 3 * k]
-        if a != 0.0:
-            v += a * math.sin(ref[i, 2 + 3 * k] * t + ref[i, 3 + 3 * k])
-    return v
-
-
-@nb.njit(cache=True, fastmath=_FM, inline="always")
-def _sine_start(ref, i, t, h, rot):
-    """Per component: (A sin, A cos) at t and (cos, sin) of w h, for the rotation recurrence."""
-    for k in range(N_REF_COMPONENTS):
-        a = ref[i, 1 + 3 * k]
-        ph = ref[i, 2 + 3 * k] * t + ref[i, 3 + 3 * k]
-        rot[k, 0] = a * math.sin(ph)
-        rot[k, 1] = a * math.cos(ph)
-        rot[k, 2] = math.cos(ref[i, 2 + 3 * k] * h)
-        rot[k, 3] = math.sin(ref[i, 2 + 3 * k] * h)
-
-
-@nb.njit(cache=True, fastmath=_FM, inline="always")
-def _sine_next(ref, i, rot, n_active):
-    """Advance every component by h (exact rotation; re-anchored to sin(w t) at each frame start)."""
-    v = ref[i, 0]
-    for k in range(n_active):
-        s = rot[k, 0]
-        c = rot[k, 1]
-        s_new = s * rot[k, 2] + c * rot[k, 3]
-        rot[k, 1] = c * rot[k, 2] - s * rot[k, 3]
-        rot[k, 0] = s_new
-        v += s_new
-    return v
+def _rotor(ref, i, k, t, h):
+    """(A sin(w t + p), A cos(w t + p), cos w h, sin w h) of component k: the exact rotation recurrence
+    advances it by h per substep; it is re-anchored at every frame start."""
+    a = ref[i, 1 + 3 * k]
+    w = ref[i, 2 + 3 * k]
+    ph = w * t + ref[i, 3 + 3 * k]
+    return a * math.sin(ph), a * math.cos(ph), math.cos(w * h), math.sin(w * h)
 
 
 @nb.njit(cache=True, fastmath=_FM, inline="always")
@@ -221,60 +195,76 @@ def _advance_one(i, state, cmd, prm, ref, tdata, tmeta, diag, n_sub, h):
     fmz = 0.0
     ffr = 0.0
     xr = 0.0
-    rot = np.empty((N_REF_COMPONENTS, 4))
-    _sine_start(ref, i, t, h, rot)
-    n_active = 0
-    for k in range(N_REF_COMPONENTS):
-        if ref[i, 1 + 3 * k] != 0.0:
-            n_active = k + 1
+    # substep-invariant values in locals (no loads or divisions inside the loop)
+    off = ref[i, 0]
+    s0, c0, cw0, sw0 = _rotor(ref, i, 0, t, h)
+    s1, c1, cw1, sw1 = _rotor(ref, i, 1, t, h)
+    s2, c2, cw2, sw2 = _rotor(ref, i, 2, t, h)
+    s3, c3, cw3, sw3 = _rotor(ref, i, 3, t, h)
+    multi = ref[i, 4] != 0.0 or ref[i, 7] != 0.0 or ref[i, 10] != 0.0
+    dc = p[P_DRIVE] == DRIVE_DC
+    cx = dc_motor_coefficients(h, p[P_XL], p[P_XR], p[P_XKE], p[P_XKM], p[P_XETA], p[P_XJ], p[P_XB],
+                               p[P_XRATIO])
+    ct = dc_motor_coefficients(h, p[P_TL], p[P_TR], p[P_TKE], p[P_TKM], p[P_TETA], p[P_TJ], p[P_TB],
+                               p[P_TRATIO])
+    kpx, kdx, kpt, kdt, umax, tau = p[P_XKP], p[P_XKD], p[P_TKP], p[P_TKD], p[P_UMAX], p[P_TAU]
+    xmin, xmax = p[P_XMIN], p[P_XMAX]
+    table = p[P_FMODEL] == FORCE_TABLE
+    fc, y0, zm, ha, hb, hc = p[P_FC], p[P_Y0], p[P_ZM], p[P_A], p[P_B], p[P_C]
+    wall, beta0, dmin, nu, mu = p[P_WALL], p[P_BETA0], p[P_DMIN], p[P_NU], p[P_MU]
+    law, shear, nflow, uref, epsu, rhof = p[P_LAW], p[P_SHEAR] != 0.0, p[P_NFLOW], p[P_UREF], p[P_EPSU], p[P_RHOF]
+    constraint = p[P_CONTACT] == CONTACT_CONSTRAINT
+    weight, kc, cc = p[P_W], p[P_KC], p[P_CC]
+    inertia, ks, kd, b1n, b3n, kr0, gamma = p[P_J], p[P_KS], p[P_KD], p[P_B1N], p[P_B3N], p[P_KR0], p[P_GAMMA]
     for _ in range(n_sub):
         # 1. drives -> magnet pose
-        if p[P_DRIVE] == DRIVE_DC:
-            u1 = position_controller(xm_ref, xm, xmd, p[P_XKP], p[P_XKD], p[P_UMAX])
-            xm, xmd, ix = dc_motor_step(xm, xmd, ix, u1, h, p[P_XL], p[P_XR], p[P_XKE], p[P_XKM], p[P_XETA],
-                                        p[P_XJ], p[P_XB], p[P_XRATIO])
-            u2 = position_controller(th_ref, th, thd, p[P_TKP], p[P_TKD], p[P_UMAX])
-            th, thd, ith = dc_motor_step(th, thd, ith, u2, h, p[P_TL], p[P_TR], p[P_TKE], p[P_TKM],
-                                         p[P_TETA], p[P_TJ], p[P_TB], p[P_TRATIO])
+        if dc:
+            u1 = position_controller(xm_ref, xm, xmd, kpx, kdx, umax)
+            xm, xmd, ix = dc_motor_advance(xm, xmd, ix, u1, h, cx)
+            u2 = position_controller(th_ref, th, thd, kpt, kdt, umax)
+            th, thd, ith = dc_motor_advance(th, thd, ith, u2, h, ct)
         else:
-            xm, xmd, ix = lag_step(xm, xm_ref, h, p[P_TAU])
-            th, thd, ith = lag_step(th, th_ref, h, p[P_TAU])
-        if xm > p[P_XMAX]:  # end stops of the linear stage
-            xm = p[P_XMAX]
+            xm, xmd, ix = lag_step(xm, xm_ref, h, tau)
+            th, thd, ith = lag_step(th, th_ref, h, tau)
+        if xm > xmax:  # end stops of the linear stage
+            xm = xmax
             xmd = min(xmd, 0.0)
-        elif xm < p[P_XMIN]:
-            xm = p[P_XMIN]
+        elif xm < xmin:
+            xm = xmin
             xmd = max(xmd, 0.0)
         # 2. magnetic force at the MO
-        if p[P_FMODEL] == FORCE_TABLE:
+        if table:
             gx, gz = table_lookup(tdata, tmeta, x - xm, th)
         else:
-            gx, gz = half_grad_h2_xz(x - xm, -p[P_Y0], z - p[P_ZM], th, p[P_A], p[P_B], p[P_C])
-        fmx = p[P_FC] * gx
-        fmz = p[P_FC] * gz
+            gx, gz = half_grad_h2_xz(x - xm, -y0, z - zm, th, ha, hb, hc)
+        fmx = fc * gx
+        fmz = fc * gz
         # 3. drag (wall factor from the gap; shear-thinning and C_d(Re) options)
-        gap = z - r - p[P_WALL]
-        beta = wall_factor(gap, p[P_BETA0], p[P_DMIN])
-        u = xd - p[P_NU]
-        c_lin = drag_coefficient(abs(u), p[P_MU], beta, p[P_LAW], p[P_SHEAR] != 0.0, p[P_NFLOW], p[P_UREF],
-                                 p[P_EPSU], p[P_RHOF], r)
+        gap = z - r - wall
+        beta = wall_factor(gap, beta0, dmin)
+        u = xd - nu
+        c_lin = drag_coefficient(abs(u), mu, beta, law, shear, nflow, uref, epsu, rhof, r)
         f_dx = -c_lin * u
-        c_rot = drag_coefficient(abs(r * phid), p[P_MU], beta, p[P_LAW], p[P_SHEAR] != 0.0, p[P_NFLOW],
-                                 p[P_UREF], p[P_EPSU], p[P_RHOF], r)
+        c_rot = drag_coefficient(abs(r * phid), mu, beta, law, shear, nflow, uref, epsu, rhof, r)
         t_d = -(4.0 / 3.0) * c_rot * r * r * phid
         # 4. gravity-buoyancy and the normal reaction
-        if p[P_CONTACT] == CONTACT_CONSTRAINT:
-            n = normal_constraint(fmz, p[P_W], 0.0)
+        if constraint:
+            n = normal_constraint(fmz, weight, 0.0)
         else:
-            f_dz = -p[P_MU] * (1.0 + r / max(gap, p[P_DMIN])) * zd
-            z, zd, n = kelvin_voigt_step(z, zd, fmz + f_dz - p[P_W], m, p[P_KC], p[P_CC], p[P_WALL] + r, h)
+            f_dz = -mu * (1.0 + r / max(gap, dmin)) * zd
+            z, zd, n = kelvin_voigt_step(z, zd, fmz + f_dz - weight, m, kc, cc, wall + r, h)
         # 5. friction, rolling resistance, regime; integrator
         x, xd, phi, phid, regime, ffr = mo_tangential_step(
-            x, xd, phi, phid, regime, fmx + f_dx, t_d, n, m, p[P_J], r, p[P_KS], p[P_KD], p[P_B1N],
-            p[P_B3N], p[P_KR0], p[P_GAMMA], h)
+            x, xd, phi, phid, regime, fmx + f_dx, t_d, n, m, inertia, r, ks, kd, b1n, b3n, kr0, gamma, h)
         t += h
         # 6. metric integrals (right-rectangle rule on the substep grid)
-        xr = _sine_next(ref, i, rot, n_active)
+        s0, c0 = s0 * cw0 + c0 * sw0, c0 * cw0 - s0 * sw0
+        xr = off + s0
+        if multi:
+            s1, c1 = s1 * cw1 + c1 * sw1, c1 * cw1 - s1 * sw1
+            s2, c2 = s2 * cw2 + c2 * sw2, c2 * cw2 - s2 * sw2
+            s3, c3 = s3 * cw3 + c3 * sw3, c3 * cw3 - s3 * sw3
+            xr += s1 + s2 + s3
         e = xr - x
         e2 += e * e * h
         if abs(e) > emax:

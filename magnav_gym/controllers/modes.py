@@ -1,0 +1,212 @@
+"""The paper's three controllers as policies with Stable-Baselines3's ``predict`` protocol (MODEL.md §5).
+
+* ``Mode1`` -- position only: x_m_ref = x* + K_1 e + K_1i sum e T, theta_ref = 0 (§5.2).
+* ``Mode2`` -- horizontal-force regulation at the fixed tilt theta_2 that caps N on the usable branch at
+  1.9 uN (§5.3, "fixed-angle scaling").
+* ``Mode3`` -- force plus tilt optimisation with the normal load as a constraint (§5.4, ``inverse.py``).
+
+They see only the observation (camera pose, encoders, reference), like a learned agent; their internal
+model is the plant's own force table and nominal parameters. Controller memory (the Savitzky-Golay buffer,
+the integrator, the previous inverse solution) travels in ``state`` and is reset where ``episode_start``
+is true, so ``stable_baselines3.common.evaluation.evaluate_policy`` and our evaluator take them as they
+take a trained model. All arrays are batched: one call serves N envs.
+
+Gains are those of MODEL.md's prototype (Profile P) times the profile's force scale; one set for every
+experiment.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..config import EnvConfig, make_config
+from ..envs.spaces import ObservationLayout, action_for_setpoints
+from ..params import force_scale
+from ..physics.forces import force_table
+from .estimator import WINDOW, SavitzkyGolay, magnetic_force_estimate
+from .inverse import ForceMap, solve_window
+
+# columns of the controller state
+_BUF = slice(0, WINDOW)
+_COUNT = WINDOW
+_INT = WINDOW + 1
+_TH_PREV = WINDOW + 2
+_DX_PREV = WINDOW + 3
+_SP_X = WINDOW + 4
+_SP_TH = WINDOW + 5
+STATE_SIZE = WINDOW + 6
+
+V_MAX = 0.12  # m/s, drive rate limit used by the controllers (E8)
+W_MAX = 8.0  # rad/s
+
+
+class ScriptedPolicy:
+    """Common loop: measurement -> smoothed differentiation -> setpoints -> rate limits -> action."""
+
+    name = "scripted"
+
+    def __init__(self, config: EnvConfig | dict | str | None = None):
+        self.config = make_config(config)
+        p = self.config.plant
+        self.plant = p
+        self.layout = ObservationLayout(self.config.observation)
+        self.period = p.control_period
+        self.sg = SavitzkyGolay(self.period)
+        self.table = force_table(p)
+        self.force_constant = p.force_constant
+        self.weight = p.weight
+        self.fs = force_scale(p)
+        self.initial_theta = 0.0
+        self.observation_space = None  # duck-typing for SB3 helpers
+        ix = self.layout.index
+        self._i = {k: ix[k] for k in ("x_cam", "x_m", "theta_m", "x_ref", "x_ref_dot")}
+
+    # ------------------------------------------------------------------------------ protocol
+    def initial_state(self, n: int) -> np.ndarray:
+        s = np.zeros((n, STATE_SIZE))
+        s[:, _TH_PREV] = self.initial_theta
+        s[:, _DX_PREV] = np.nan
+        s[:, _SP_TH] = self.initial_theta
+        return s
+
+    def reset_options(self) -> dict:
+        """Options for ``env.reset`` that start the magnet where this controller wants it."""
+        return {"theta0": self.initial_theta}
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        obs = np.asarray(observation, dtype=np.float64)
+        single = obs.ndim == 1
+        obs = np.atleast_2d(obs)
+        n = obs.shape[0]
+        st = self.initial_state(n) if state is None else np.array(state, dtype=np.float64, copy=True)
+        if st.shape != (n, STATE_SIZE):
+            raise ValueError(f"{self.name}: state has shape {st.shape}, expected ({n}, {STATE_SIZE}); "
+                             "pass the state returned by the previous predict() or None")
+        if episode_start is not None:
+            rows = np.flatnonzero(np.asarray(episode_start, dtype=bool).reshape(-1))
+            if len(rows):
+                st[rows] = self.initial_state(len(rows))
+        phys = obs * self.layout.scales
+        m = {k: phys[:, i] for k, i in self._i.items()}
+        x_hat, v_hat, _ = self.sg.update(st[:, _BUF], st[:, _COUNT], m["x_cam"].copy())
+        sp = self._setpoints(m, x_hat, v_hat, st)
+        # E8: rate limits around the current magnet pose (encoders)
+        sp[:, 0] = np.clip(sp[:, 0], m["x_m"] - V_MAX * self.period, m["x_m"] + V_MAX * self.period)
+        sp[:, 1] = np.clip(sp[:, 1], m["theta_m"] - W_MAX * self.period, m["theta_m"] + W_MAX * self.period)
+        prev = st[:, [_SP_X, _SP_TH]]
+        act = action_for_setpoints(sp, prev, self.config.action).astype(np.float32)
+        st[:, _SP_X] = sp[:, 0]
+        st[:, _SP_TH] = sp[:, 1]
+        return (act[0] if single else act), st
+
+    def _setpoints(self, m, x_hat, v_hat, st) -> np.ndarray:
+        raise NotImplementedError
+
+
+class Mode1(ScriptedPolicy):
+    """Position only (paper mode 1): the magnet leads the reference by a PI correction of the error."""
+
+    name = "mode1"
+
+    def __init__(self, config=None, k_p: float = 1.0, k_i: float = 0.5):
+        super().__init__(config)
+        self.k_p, self.k_i = k_p, k_i
+
+    def _setpoints(self, m, x_hat, v_hat, st):
+        e = m["x_ref"] - x_hat
+        st[:, _INT] += e * self.period
+        return np.column_stack([m["x_ref"] + self.k_p * e + self.k_i * st[:, _INT], np.zeros(len(e))])
+
+
+class _ForceLoop(ScriptedPolicy):
+    """Outer position loop R_x (E6) and inner force loop R_Fx (E7) shared by modes 2 and 3."""
+
+    def __init__(self, config=None, k_p: float = 4e-5, k_i: float = 1e-4, k_d: float = 2e-6,
+                 k_f: float | np.ndarray = 0.5, f_max: float = 6e-6, v0: float = 2e-3):
+        super().__init__(config)
+        s = self.fs
+        self.k_p, self.k_i, self.k_d = k_p * s, k_i * s, k_d * s
+        self.k_f = k_f
+        self.f_max = f_max * s
+        self.v0 = v0
+        self.map = ForceMap(self.table, self.force_constant, self.weight)
+
+    def _force_command(self, m, x_hat, v_hat, st):
+        p = self.plant
+        f_hat = magnetic_force_estimate(self.table, self.force_constant, x_hat - m["x_m"], m["theta_m"])
+        n_hat = np.maximum(self.weight - f_hat[:, 1], 0.0)  # E5: vertical balance on the wall
+        e = m["x_ref"] - x_hat
+        st[:, _INT] = np.clip(st[:, _INT] + e * self.period, -self.f_max / self.k_i, self.f_max / self.k_i)
+        k_r = p.contact.rolling_k0 + p.contact.rolling_gamma * n_hat
+        f_ff = (np.tanh(m["x_ref_dot"] / self.v0) * k_r * n_hat / p.mo.radius
+                + p.fluid.wall_factor * p.fluid.drag_coefficient * m["x_ref_dot"])
+        f_star = np.clip(self.k_p * e + self.k_i * st[:, _INT] + self.k_d * (m["x_ref_dot"] - v_hat) + f_ff,
+                         -self.f_max, self.f_max)
+        return f_star + self.k_f * (f_star - f_hat[:, 0])
+
+
+class Mode2(_ForceLoop):
+    """Horizontal-force regulation at a fixed tilt (paper mode 2, "fixed-angle scaling")."""
+
+    name = "mode2"
+
+    def __init__(self, config=None, n_target: float = 1.9e-6, **gains):
+        super().__init__(config, **gains)
+        self.theta_2 = self.map.fixed_tilt_for_load(n_target * self.fs)
+        dx, fx, _ = self.map.usable_branch(self.theta_2)
+        self._branch_dx, self._branch_fx = dx[::-1], fx[::-1]  # F_x increasing for np.interp
+        self.initial_theta = self.theta_2
+
+    def _setpoints(self, m, x_hat, v_hat, st):
+        f_cmd = self._force_command(m, x_hat, v_hat, st)
+        dx = np.interp(f_cmd, self._branch_fx, self._branch_dx)  # clips to the branch's force range
+        return np.column_stack([x_hat - dx, np.full(len(dx), self.theta_2)])
+
+
+class Mode3(_ForceLoop):
+    """Force plus tilt optimisation with the normal load as a constraint (paper mode 3)."""
+
+    name = "mode3"
+
+    def __init__(self, config=None, n_star: float | np.ndarray = 0.8e-6, n_max: float = 3e-6,
+                 w_n: float = 5.0, w_theta: float = 0.02, w_x: float = 0.02, **gains):
+        super().__init__(config, **gains)
+        s = self.fs
+        self.n_star = np.asarray(n_star, dtype=float) * s
+        self.n_max = n_max * s
+        # (F_s, N_s, dtheta_s, dx_s, w_N, w_theta, w_x), MODEL.md §5.4
+        self.w = np.array([1e-7 * s, 1e-7 * s, math.radians(5.0), 1e-3, w_n, w_theta, w_x])
+        th0, dx0 = self.map.lowest_load_pose(0.0, float(np.min(self.n_star)), w_n, self.w[0], self.w[1])
+        self.initial_theta = th0
+        self._out = np.zeros((0, 5))
+
+    def _setpoints(self, m, x_hat, v_hat, st):
+        n = len(x_hat)
+        f_cmd = np.broadcast_to(self._force_command(m, x_hat, v_hat, st), (n,)).copy()
+        dx_prev = st[:, _DX_PREV]
+        dx_prev = np.where(np.isnan(dx_prev), x_hat - m["x_m"], dx_prev)
+        if self._out.shape[0] != n:
+            self._out = np.zeros((n, 5))
+        solve_window(self.map.fx, self.map.normal, self.map.stable, self.map.meta,
+                     np.ascontiguousarray(x_hat), np.ascontiguousarray(m["x_m"]),
+                     np.ascontiguousarray(m["theta_m"]), f_cmd, np.broadcast_to(self.n_star, (n,)).copy(),
+                     self.n_max, st[:, _TH_PREV].copy(), np.ascontiguousarray(dx_prev),
+                     V_MAX * self.period, W_MAX * self.period, self.w, self._out)
+        dx, th = self._out[:, 0], self._out[:, 1]
+        st[:, _TH_PREV] = th
+        st[:, _DX_PREV] = dx
+        return np.column_stack([x_hat - dx, th])
+
+
+POLICIES = {"mode1": Mode1, "mode2": Mode2, "mode3": Mode3}
+
+
+def make_policy(name: str, config=None, **kwargs) -> ScriptedPolicy:
+    try:
+        cls = POLICIES[name]
+    except KeyError:
+        raise ValueError(f"unknown policy {name!r}: scripted policies are {sorted(POLICIES)}, or pass the "
+                         "path of a Stable-Baselines3 .zip") from None
+    return cls(config, **kwargs)

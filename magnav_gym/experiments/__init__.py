@@ -1,0 +1,1 @@
+"""Experiments: importable functions behind thin CLIs (Monte Carlo, statistics, Pareto, reproduce)."""

@@ -1,0 +1,126 @@
+"""One evaluator for every controller: ``evaluate(policy, scenario, episodes, seed)`` and ``magnav evaluate``.
+
+Any scripted name (``mode1``, ``mode2``, ``mode3``) or the path of a Stable-Baselines3 ``.zip``. Every
+policy faces the same sampled plants and noise (``rollout.trial_seeds``). Writes, atomically, per-trial
+``trials.csv``, ``summary.md``, ``summary.json`` and ``run.yaml`` (resolved config, versions, seeds).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ..config import EnvConfig, atomic_write_text, make_config, write_run_record
+from ..controllers import POLICIES, make_policy
+from ..metrics import KEYS, UNITS
+from .rollout import rollout, trial_seeds
+
+DISPLAY = {"Er": (1e3, "mm"), "ErMax": (1e3, "mm"), "In": (1.0, "N^2 s"), "NMax": (1e6, "uN"),
+           "N_rms": (1e6, "uN"), "T_over": (1.0, "s"), "smoothness": (1.0, "-"), "T": (1.0, "s")}
+
+
+def load_policy(name_or_path: str, config: EnvConfig):
+    """A scripted policy by name, or an SB3 model from a ``.zip`` path."""
+    if name_or_path in POLICIES:
+        return make_policy(name_or_path, config)
+    path = Path(name_or_path)
+    if path.suffix != ".zip":
+        raise ValueError(f"unknown policy {name_or_path!r}: use one of {sorted(POLICIES)} or the path of a "
+                         "Stable-Baselines3 .zip")
+    if not path.is_file():
+        raise FileNotFoundError(f"policy file {str(path)!r} not found; train one with `magnav train` or "
+                                f"use a scripted policy {sorted(POLICIES)}")
+    from stable_baselines3 import PPO, SAC
+
+    errors = []
+    for cls in (PPO, SAC):
+        try:
+            return cls.load(path, device="cpu")
+        except Exception as exc:  # noqa: BLE001 - try the next algorithm, report all if none fits
+            errors.append(f"{cls.__name__}: {exc}")
+    raise ValueError(f"{path} is not a PPO or SAC model: " + "; ".join(errors))
+
+
+def summarize(metrics: dict[str, np.ndarray]) -> dict[str, dict[str, float]]:
+    out = {}
+    for k in KEYS:
+        v = np.asarray(metrics[k], dtype=float)
+        v = v[np.isfinite(v)]
+        out[k] = {"mean": float(v.mean()) if len(v) else math.nan,
+                  "sd": float(v.std(ddof=1)) if len(v) > 1 else 0.0, "n": int(len(v))}
+    return out
+
+
+def format_summary(name: str, summary: dict) -> str:
+    parts = []
+    for k in ("Er", "ErMax", "In", "NMax", "N_rms"):
+        f, unit = DISPLAY[k]
+        s = summary[k]
+        if k == "In":
+            parts.append(f"In {s['mean']:.3e} ± {s['sd']:.2e} {unit}")
+        else:
+            parts.append(f"{k} {s['mean'] * f:.3f} ± {s['sd'] * f:.3f} {unit}")
+    return f"{name}: " + " | ".join(parts)
+
+
+def summary_markdown(rows: dict[str, dict]) -> str:
+    head = "| policy | " + " | ".join(f"{k} ({DISPLAY[k][1]})" for k in KEYS if k != "T") + " | n |\n"
+    head += "|---" * (len(KEYS) + 1) + "|\n"
+    lines = []
+    for name, s in rows.items():
+        cells = []
+        for k in KEYS:
+            if k == "T":
+                continue
+            f = DISPLAY[k][0]
+            if k == "In":
+                cells.append(f"{s[k]['mean']:.3e} ± {s[k]['sd']:.1e}")
+            else:
+                cells.append(f"{s[k]['mean'] * f:.3f} ± {s[k]['sd'] * f:.3f}")
+        lines.append(f"| {name} | " + " | ".join(cells) + f" | {s['Er']['n']} |")
+    return head + "\n".join(lines) + "\n"
+
+
+def trials_csv(r) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    pert_keys = sorted({k for p in r.perturbations for k in p})
+    w.writerow(["trial", "seed", "terminated"] + [f"{k} ({UNITS[k]})" for k in KEYS] + pert_keys)
+    for i, s in enumerate(r.seeds):
+        w.writerow([i, s, int(r.terminated[i])] + [repr(float(r.metrics[k][i])) for k in KEYS]
+                   + [repr(r.perturbations[i].get(k, "")) for k in pert_keys])
+    return buf.getvalue()
+
+
+def evaluate(policy: str, scenario: str = "mc", episodes: int = 100, seed: int = 7, out: str | None = None,
+             config=None, overrides: dict | None = None, progress: bool = True, quiet: bool = False) -> dict:
+    if episodes < 1:
+        raise ValueError(f"episodes = {episodes}: need at least 1")
+    cfg = make_config(config, scenario_name=scenario if config is None else None, overrides=overrides)
+    pol = load_policy(policy, cfg)
+    seeds = trial_seeds(seed, episodes)
+    r = rollout(pol, cfg, seeds, progress=progress, desc=policy)
+    summary = summarize(r.metrics)
+    line = format_summary(policy, summary)
+    result = {"policy": policy, "scenario": scenario, "episodes": episodes, "seed": seed,
+              "summary": summary, "terminated": int(r.terminated.sum())}
+    if out:
+        d = Path(out)
+        d.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(d / "trials.csv", trials_csv(r))
+        atomic_write_text(d / "summary.md", f"# {policy} on {scenario}, {episodes} episodes, seed {seed}\n\n"
+                          + summary_markdown({policy: summary}))
+        atomic_write_text(d / "summary.json", json.dumps(result, indent=2))
+        write_run_record(d, cfg, {"seed": seed, "trial_seeds": seeds}, {"policy": policy})
+    if not quiet:
+        print(line)
+        if r.terminated.any():
+            print(f"  {int(r.terminated.sum())} of {episodes} episodes terminated early (MO lost)")
+        if out:
+            print(f"wrote {out}/trials.csv, summary.md, summary.json, run.yaml")
+    return result

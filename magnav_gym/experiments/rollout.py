@@ -1,0 +1,81 @@
+"""Run any policy (scripted or learned) on a batch of sampled plants; the same seeds for every policy.
+
+Seeding: ``trial_seeds(seed, n)`` spawns n children of ``SeedSequence(seed)``; trial k's episode seed is
+child k's first 32-bit word, and the env turns it into (plant stream, noise stream). So trial k sees the
+same perturbed plant, reference and camera noise whichever controller drives it, and re-running trial k
+alone (``trial_seeds(seed, n)[k]``) reproduces its row.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..config import EnvConfig, make_config
+from ..envs.vector_env import MagNavVectorEnv
+from ..metrics import KEYS
+from ..physics import plant as P
+
+
+def trial_seeds(seed: int, n: int) -> list[int]:
+    return [int(c.generate_state(1)[0]) for c in np.random.SeedSequence(seed).spawn(n)]
+
+
+@dataclass
+class Rollout:
+    """Per-trial metrics (arrays (N,)) and, with ``record=True``, per-frame traces (K, N)."""
+
+    metrics: dict[str, np.ndarray]
+    seeds: list[int]
+    perturbations: list[dict]
+    terminated: np.ndarray
+    traces: dict[str, np.ndarray] = field(default_factory=dict)
+
+
+def rollout(policy, config: EnvConfig | dict | str | None, seeds: list[int], *, record: bool = False,
+            progress: bool = False, desc: str = "") -> Rollout:
+    """One episode per seed, all in one native vector env; the policy gets batched observations."""
+    cfg = make_config(config)
+    n = len(seeds)
+    venv = MagNavVectorEnv(n, cfg)
+    opts = policy.reset_options() if hasattr(policy, "reset_options") else None
+    obs, info0 = venv.reset(seed=list(seeds), options=opts)
+    perts = [dict(venv.core.perturbation[i]) for i in range(n)]
+    state = None
+    start = np.ones(n, dtype=bool)
+    done = np.zeros(n, dtype=bool)
+    term_flag = np.zeros(n, dtype=bool)
+    out = {k: np.full(n, np.nan) for k in KEYS}
+    traces: dict[str, list] = {k: [] for k in ("t", "x_ref", "x", "x_m", "theta_m", "N", "x_cam", "regime")}
+    bar = _progress(venv.core.max_frames, desc) if progress else None
+    while not done.all():
+        actions, state = policy.predict(obs, state=state, episode_start=start, deterministic=True)
+        start[:] = False
+        obs, _, term, trunc, info = venv.step(actions)
+        if record:
+            s = info["state"]
+            for k, v in (("t", s[:, P.S_T]), ("x_ref", info["x_ref"]), ("x", s[:, P.S_X]),
+                         ("x_m", s[:, P.S_XM]), ("theta_m", s[:, P.S_TH]), ("N", info["normal_force_max"]),
+                         ("x_cam", venv.layout.get(obs, "x_cam")), ("regime", info["regime"])):
+                traces[k].append(np.where(done, np.nan, v))
+        ended = (term | trunc) & ~done
+        if ended.any():
+            for k in KEYS:
+                out[k][ended] = info["metrics"][k][ended]
+            term_flag[ended] = term[ended]
+            done |= ended
+        if bar is not None:
+            bar.update(1)
+    if bar is not None:
+        bar.close()
+    tr = {k: np.stack(v) for k, v in traces.items()} if record else {}
+    return Rollout(out, list(seeds), perts, term_flag, tr)
+
+
+def _progress(total: int, desc: str):
+    try:
+        from tqdm.auto import tqdm
+    except ImportError:  # tqdm is in the rl extra; without it, run silently
+        return None
+    return tqdm(total=total, desc=desc, leave=False, unit="frame")
