@@ -76,6 +76,9 @@ class MagnetParams:
     y_offset: float = _p(0.0, "m", "reconstructed: planar model needs F_y = 0 (MODEL.md §1.4)",
                          "lateral offset y_0 of the magnet centre")
 
+    def __post_init__(self) -> None:
+        self.validate()
+
     def validate(self) -> None:
         _positive(self, "side_x", "side_y", "side_z", "magnetization", "depth")
         if not math.isfinite(self.y_offset):
@@ -109,6 +112,9 @@ class MOParams:
     demagnetization: bool = _p(
         False, "-", "std: sphere demag factor 1/3; off by default to stay paper-faithful (§1.4)",
         "use chi_e = chi/(1 + chi/3)")
+
+    def __post_init__(self) -> None:
+        self.validate()
 
     def validate(self) -> None:
         _positive(self, "radius", "mass", "density", "susceptibility")
@@ -150,6 +156,9 @@ class FluidParams:
     reference_speed: float = _p(1e-3, "m/s", "reconstructed: u_ref of the surrogate")
     speed_regularization: float = _p(1e-4, "m/s", "reconstructed: eps_u keeps mu_eff finite at u = 0")
 
+    def __post_init__(self) -> None:
+        self.validate()
+
     def validate(self) -> None:
         _positive(self, "density", "wall_factor", "min_gap", "flow_index", "reference_speed",
                   "speed_regularization")
@@ -176,6 +185,9 @@ class ContactParams:
         51.0, "m/N", "paper T3 prints 5.1e-5 m/N; read per uN (C5) so that the load dependence is visible",
         "k_r = k_r0 + gamma N")
     wall_z: float = _p(0.0, "m", "paper: wall at constant z")
+
+    def __post_init__(self) -> None:
+        self.validate()
 
     def validate(self) -> None:
         _choice(self, "model", ("constraint", "kelvin_voigt"))
@@ -235,6 +247,9 @@ class DriveParams:
     couple_c: float = _p(0.3, "-", "paper T1 'electromechanical coupling' read as a per-step lag gain (C18)")
     couple_period: float = _p(0.01, "s", "paper T1 step the lag gain couple_c refers to")
 
+    def __post_init__(self) -> None:
+        self.validate()
+
     def validate(self) -> None:
         _choice(self, "model", ("dc", "lag"))
         _positive(self, "torque_constant_x", "torque_constant_theta", "backemf_x", "backemf_theta",
@@ -277,6 +292,9 @@ class SensorParams:
     encoder_resolution_x: float = _p(0.0, "m", "paper: optical encoders; 0 = exact")
     encoder_resolution_theta: float = _p(0.0, "rad", "paper: optical encoders; 0 = exact")
 
+    def __post_init__(self) -> None:
+        self.validate()
+
     def validate(self) -> None:
         _positive(self, "camera_rate")
         _nonnegative(self, "position_noise", "rotation_noise", "encoder_resolution_x",
@@ -302,6 +320,9 @@ class NumericsParams:
     table_dx_half_range: float = _p(0.06, "m", "beyond it the exact closed form is used")
     table_theta_step: float = _p(math.radians(0.5), "rad", "MODEL.md §1.4")
 
+    def __post_init__(self) -> None:
+        self.validate()
+
     def validate(self) -> None:
         _positive(self, "max_substep", "table_dx_step", "table_dx_half_range", "table_theta_step")
         _choice(self, "force_model", ("table", "exact"))
@@ -325,13 +346,16 @@ class PlantParams:
     gravity: float = _p(G0, "m/s^2", "std")
 
     def __post_init__(self) -> None:
-        self.validate()
+        self._check_consistency()  # each part validated itself when it was built
 
     def validate(self) -> None:
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
             if dataclasses.is_dataclass(v):
                 v.validate()
+        self._check_consistency()
+
+    def _check_consistency(self) -> None:
         _positive(self, "gravity")
         if self.mo.density <= self.fluid.density:
             raise ParameterError(

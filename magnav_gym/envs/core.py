@@ -26,7 +26,7 @@ from ..metrics import accumulate
 from ..scenarios import apply_perturbation, reference_at
 from . import reward as R
 from .reward import frame_terms
-from .spaces import OBS_BOUND, ObservationLayout, action_space, check_actions, setpoints
+from .spaces import OBS_BOUND, ObservationLayout, action_limits, action_space, apply_actions
 
 NOISE_BLOCK = 512  # frames of camera noise drawn at once per env (same stream for any batch size)
 
@@ -147,6 +147,18 @@ def _frame_post(state, diag, a, prev_a, frame, max_frames, lost_distance, period
         o[_O_FINITE] = 1.0 if finite else 0.0
 
 
+# info entries read straight from a column of the post-step output ("o") or the step log ("d")
+INFO_COLUMNS = (
+    ("reward/tracking", "o", _O_TRACK),
+    ("reward/normal_force", "o", _O_NORMAL),
+    ("reward/action_rate", "o", _O_RATE),
+    ("cost", "o", _O_COST),
+    ("normal_force", "d", P.D_N),
+    ("normal_force_max", "d", P.D_NMAX),
+    ("x_ref", "d", P.D_XREF),
+)
+
+
 class MagNavCore:
     def __init__(self, config: EnvConfig, num_envs: int):
         self.config = config
@@ -186,6 +198,7 @@ class MagNavCore:
         self._inv_scales = 1.0 / self.layout.scales
         self._enc_res = np.array([sens.encoder_resolution_x, sens.encoder_resolution_theta])
         self._weights = R.weights(config.reward, self.force_scale)
+        self._action_limits = action_limits(config.action)
         self._lost_distance = config.termination.lost_distance
         self._true = np.ones(n, dtype=bool)
         self._obs_buf = np.zeros((n, len(self.layout)), dtype=np.float32)
@@ -239,17 +252,16 @@ class MagNavCore:
 
     # ------------------------------------------------------------------------------------- step
     def step(self, actions, skip: np.ndarray | None = None):
-        """Advance every env one frame. Returns obs, reward, terminated, truncated, batched info.
+        """Advance every env one frame. Returns obs, reward, terminated, truncated and ``raw`` = (out, diag,
+        state) fresh copies, from which ``batch_info`` / ``row_info`` build the info.
 
         ``skip`` (bool, (N,)): envs about to be reset (next-step autoreset); their plants are advanced
         but they draw no camera noise, so their streams stay those of a single env.
         """
-        a = check_actions(np.reshape(actions, (self.num_envs, 2)))
-        self.command = setpoints(a, self.command, self.config.action)
+        a = apply_actions(actions, self.command, self.config.action, self._action_limits)
         P.advance(self.state, self.command, self.packed, self.reference, self.table, self.substeps,
                   self.substep, self.diag)
         self.frame += 1
-        n = self.num_envs
         sample = self._true if skip is None else ~skip
         self._noise.refill(sample)
         out = self._out
@@ -259,23 +271,34 @@ class MagNavCore:
                     self.reference, self._preview_t0, self._inv_scales, self._enc_res, self.metrics.acc,
                     self._obs_buf, out)
         self.prev_action = a
-        o, d = out.copy(), self.diag.copy()  # info holds views of these fresh copies
+        o = out.copy()
         terminated = o[:, _O_TERM] != 0.0
-        info = {
-            "reward/tracking": o[:, _O_TRACK],
-            "reward/normal_force": o[:, _O_NORMAL],
-            "reward/action_rate": o[:, _O_RATE],
-            "cost": o[:, _O_COST],
-            "normal_force": d[:, P.D_N],
-            "normal_force_max": d[:, P.D_NMAX],
-            "regime": d[:, P.D_REG].astype(np.int64),
-            "x_ref": d[:, P.D_XREF],
-            "state": self.state.copy(),
-            "step_log": d,
-            "lost": o[:, _O_LOST] != 0.0,
-            "nonfinite": o[:, _O_FINITE] == 0.0,
-        }
-        return self._obs_buf.copy(), o[:, _O_REW], terminated, (o[:, _O_TRUNC] != 0.0) & ~terminated, info
+        truncated = (o[:, _O_TRUNC] != 0.0) & ~terminated
+        return self._obs_buf.copy(), o[:, _O_REW], terminated, truncated, (o, self.diag.copy(), self.state.copy())
+
+    @staticmethod
+    def batch_info(raw) -> dict:
+        """The per-step info entries as arrays (N,) (see ``MagNavEnv``'s docstring)."""
+        o, d, s = raw
+        info = {k: (o if src == "o" else d)[:, col] for k, src, col in INFO_COLUMNS}
+        info["regime"] = d[:, P.D_REG].astype(np.int64)
+        info["state"] = s
+        info["step_log"] = d
+        info["lost"] = o[:, _O_LOST] != 0.0
+        info["nonfinite"] = o[:, _O_FINITE] == 0.0
+        return info
+
+    @staticmethod
+    def row_info(raw, i: int) -> dict:
+        """The same entries as ``batch_info`` for env i, as Python scalars."""
+        o, d, s = raw[0][i], raw[1][i], raw[2][i]
+        info = {k: float((o if src == "o" else d)[col]) for k, src, col in INFO_COLUMNS}
+        info["regime"] = int(d[P.D_REG])
+        info["state"] = s
+        info["step_log"] = d
+        info["lost"] = bool(o[_O_LOST])
+        info["nonfinite"] = not o[_O_FINITE]
+        return info
 
     def episode_metrics(self, idx=slice(None)) -> dict[str, np.ndarray]:
         """``metrics.KEYS`` of the episodes so far (arrays over ``idx``)."""

@@ -148,16 +148,13 @@ class MagNavEnv(gym.Env):
     def step(self, action):
         if self._needs_reset:
             raise RuntimeError("call reset() before step() (and after an episode ended)")
-        obs, rew, term, trunc, info = self.core.step(np.reshape(action, (1, 2)))
+        obs, rew, term, trunc, raw = self.core.step(action)
         terminated, truncated = bool(term[0]), bool(trunc[0])
-        out = {k: v[0] for k, v in info.items()}
-        out["regime"] = int(out["regime"])
-        out["lost"] = bool(out["lost"])
-        out["nonfinite"] = bool(out["nonfinite"])
+        info = self.core.row_info(raw, 0)
         if terminated or truncated:
-            out["metrics"] = {k: float(v[0]) for k, v in self.core.episode_metrics([0]).items()}
+            info["metrics"] = {k: float(v[0]) for k, v in self.core.episode_metrics([0]).items()}
             self._needs_reset = True
-        return obs[0], float(rew[0]), terminated, truncated, out
+        return obs[0], float(rew[0]), terminated, truncated, info
 
     def render(self):
         if self.render_mode != "rgb_array":

@@ -50,15 +50,11 @@ class MagNavSB3VecEnv(VecEnv):
         self._actions = np.asarray(actions)
 
     def step_wait(self):
-        obs, rew, term, trunc, info = self.core.step(self._actions)
+        obs, rew, term, trunc, raw = self.core.step(self._actions)
         self._ep_return += rew
         self._ep_len += 1
         done = term | trunc
-        infos: list[dict] = [{} for _ in range(self.num_envs)]
-        for k in ("reward/tracking", "reward/normal_force", "reward/action_rate", "cost", "normal_force"):
-            col = info[k]
-            for i in range(self.num_envs):
-                infos[i][k] = col[i]
+        infos = [self.core.row_info(raw, i) for i in range(self.num_envs)]
         if done.any():
             metrics = self.core.episode_metrics()
             for i in np.flatnonzero(done):

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numba as nb
 import numpy as np
 from gymnasium import spaces
 
@@ -46,27 +47,45 @@ def action_space() -> spaces.Box:
     return spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
 
 
-def check_actions(actions: np.ndarray) -> np.ndarray:
-    """Float64 copy of a (N, 2) action batch, clipped to [-1, 1]; NaN/inf raise with a clear message."""
-    a = np.array(actions, dtype=np.float64)
-    if not np.isfinite(a).all():
-        bad = np.argwhere(~np.isfinite(a))[0]
-        raise ValueError(f"action contains a non-finite value {a[tuple(bad)]!r} at index {tuple(bad)}: "
+@nb.njit(cache=True)
+def _apply_actions(raw, a, command, incremental, limits):
+    """Clip raw actions into ``a`` and update ``command`` in place; -1, or the flat index of the first
+    non-finite entry (then nothing is changed). limits = (x_range, theta_range, x_step, theta_step)."""
+    n = raw.shape[0]
+    for i in range(n):
+        for j in range(2):
+            if not np.isfinite(raw[i, j]):
+                return 2 * i + j
+    for i in range(n):
+        for j in range(2):
+            v = min(max(raw[i, j], -1.0), 1.0)
+            a[i, j] = v
+            if incremental:
+                c = command[i, j] + v * limits[2 + j]
+                command[i, j] = min(max(c, -limits[j]), limits[j])
+            else:
+                command[i, j] = v * limits[j]
+    return -1
+
+
+def action_limits(p: ActionParams) -> np.ndarray:
+    return np.array([p.x_range, p.theta_range, p.x_step, p.theta_step])
+
+
+def apply_actions(actions, command: np.ndarray, p: ActionParams, limits: np.ndarray | None = None) -> np.ndarray:
+    """Clip a (N, 2) action batch to [-1, 1] and turn it into drive setpoints, updating ``command`` in place
+    (absolute: x_m_ref = a_x x_range, theta_ref = a_theta theta_range; incremental: command += a * step,
+    clipped to the ranges). Returns the clipped actions. NaN or infinite actions raise ``ValueError``
+    naming the entry, and leave ``command`` untouched."""
+    raw = np.asarray(actions, dtype=np.float64).reshape(command.shape)
+    a = np.empty_like(raw)
+    lim = action_limits(p) if limits is None else limits
+    bad = _apply_actions(raw, a, command, p.mode == "incremental", lim)
+    if bad >= 0:
+        i, j = divmod(bad, 2)
+        raise ValueError(f"action contains a non-finite value {raw[i, j]!r} at index {(i, j)}: "
                          "actions must be finite numbers in [-1, 1] (a diverged policy?)")
-    np.minimum(a, 1.0, out=a)
-    np.maximum(a, -1.0, out=a)
     return a
-
-
-def setpoints(a: np.ndarray, previous: np.ndarray, p: ActionParams) -> np.ndarray:
-    """(N, 2) drive setpoints for clipped actions ``a`` and the previous setpoints."""
-    if p.mode == "absolute":
-        sp = a.copy()
-        sp[:, 0] *= p.x_range
-        sp[:, 1] *= p.theta_range
-        return sp
-    sp = previous + a * np.array([p.x_step, p.theta_step])
-    return np.clip(sp, [-p.x_range, -p.theta_range], [p.x_range, p.theta_range])
 
 
 def action_for_setpoints(sp: np.ndarray, previous: np.ndarray, p: ActionParams) -> np.ndarray:

@@ -72,14 +72,14 @@ class MagNavVectorEnv(VectorEnv):
 
     def step(self, actions):
         was = self._autoreset
-        obs, rew, term, trunc, info = self.core.step(actions, skip=was if was.any() else None)
+        obs, rew, term, trunc, raw = self.core.step(actions, skip=was if was.any() else None)
         if was.any():
             for i in np.flatnonzero(was):
                 obs[i], _ = self.core.reset_env(i, None, None)
             rew = np.where(was, 0.0, rew)
             term = term & ~was
             trunc = trunc & ~was
-        infos = {k: v for k, v in info.items()}
+        infos = self.core.batch_info(raw)
         for k in list(infos):
             infos["_" + k] = self._ones
         done = term | trunc

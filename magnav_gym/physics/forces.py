@@ -14,8 +14,11 @@ period pi (F is quadratic in M).
 from __future__ import annotations
 
 import functools
+import hashlib
 import math
+import os
 from dataclasses import dataclass
+from pathlib import Path
 
 import numba as nb
 
@@ -113,6 +116,18 @@ class ForceTable:
         return out
 
 
+TABLE_FORMAT = 1  # bump when the field or force kernels change: invalidates the disk cache
+
+
+def cache_dir() -> Path | None:
+    """Where built tables are kept between processes: $MAGNAV_CACHE_DIR, else ~/.cache/magnav_gym;
+    ``MAGNAV_CACHE_DIR=""`` disables the disk cache."""
+    env = os.environ.get("MAGNAV_CACHE_DIR")
+    if env == "":
+        return None
+    return Path(env) if env else Path.home() / ".cache" / "magnav_gym"
+
+
 @functools.lru_cache(maxsize=8)
 def _cached_table(a, b, c, depth, y_offset, dx_step, dx_half, th_step) -> ForceTable:
     import time
@@ -122,10 +137,31 @@ def _cached_table(a, b, c, depth, y_offset, dx_step, dx_half, th_step) -> ForceT
     n_th = int(round(math.pi / th_step)) + 1
     dxs = np.linspace(-dx_half, dx_half, n_dx)
     ths = np.linspace(-0.5 * math.pi, 0.5 * math.pi, n_th)
-    data = np.empty((n_th, n_dx, 2))
-    _build_table(dxs, ths, -y_offset, depth, a, b, c, data)
     meta = np.array([dxs[0], (n_dx - 1) / (dxs[-1] - dxs[0]), n_dx,
                      ths[0], (n_th - 1) / (ths[-1] - ths[0]), n_th, depth, y_offset, a, b, c])
+    key = hashlib.sha256(repr((TABLE_FORMAT, a, b, c, depth, y_offset, dx_step, dx_half, th_step)).encode())
+    folder = cache_dir()
+    path = folder / f"force_table_{key.hexdigest()[:20]}.npy" if folder else None
+    data = None
+    if path is not None and path.is_file():
+        try:
+            data = np.load(path)
+            if data.shape != (n_th, n_dx, 2) or not np.isfinite(data).all():
+                data = None
+        except (OSError, ValueError):
+            data = None
+    if data is None:
+        data = np.empty((n_th, n_dx, 2))
+        _build_table(dxs, ths, -y_offset, depth, a, b, c, data)
+        if path is not None:
+            try:  # write-then-rename: a crash never leaves a half-written table behind
+                path.parent.mkdir(parents=True, exist_ok=True)
+                tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+                with open(tmp, "wb") as fh:
+                    np.save(fh, data)
+                os.replace(tmp, path)
+            except OSError:
+                pass  # read-only home: keep the table in memory only
     data.setflags(write=False)
     meta.setflags(write=False)
     return ForceTable(data=data, meta=meta, build_seconds=time.perf_counter() - t0)
