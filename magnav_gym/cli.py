@@ -118,6 +118,11 @@ def main(argv: list[str] | None = None) -> int:
     e.add_argument("--episodes", type=int, default=100)
     e.add_argument("--seed", type=int, default=7)
     e.add_argument("--out", default=None, help="output folder (default results/eval-<policy>-<scenario>)")
+    rp = sub.add_parser("reproduce", help="regenerate the paper's Tables 2, 4, 5, 6 and Figures 6-10")
+    rp.add_argument("--quick", action="store_true", help="reduced run (24 trials, coarse Pareto grid)")
+    rp.add_argument("--resume", action="store_true", help="continue an interrupted run (--out or the latest)")
+    rp.add_argument("--out", default=None, help="results folder (default results/reproduce-<time>)")
+    rp.add_argument("--trials", type=int, default=None, help="Monte Carlo trials per mode (default 500)")
     args = ap.parse_args(argv)
     from magnav_gym.config import ConfigError
     from magnav_gym.params import ParameterError
@@ -134,7 +139,13 @@ def main(argv: list[str] | None = None) -> int:
                 ap.error(f"--episodes {args.episodes}: need at least 1")
             out = args.out or f"results/eval-{Path(args.policy).stem}-{args.scenario}"
             evaluate(args.policy, args.scenario, args.episodes, args.seed, out, args.config)
-    except (ConfigError, ParameterError, ValueError, FileNotFoundError) as exc:
+        elif args.cmd == "reproduce":
+            from magnav_gym.experiments.reproduce import reproduce
+
+            if args.trials is not None and args.trials < 2:
+                ap.error(f"--trials {args.trials}: need at least 2 for the statistics")
+            reproduce(args.out, quick=args.quick, resume=args.resume, trials=args.trials)
+    except (ConfigError, ParameterError, ValueError, FileNotFoundError, FileExistsError) as exc:
         print(f"magnav: error: {exc}", file=sys.stderr)
         return 2
     return 0

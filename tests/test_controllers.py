@@ -158,3 +158,20 @@ def test_evaluate_cli_writes_results(tmp_path, capsys):
     assert main(["evaluate", "--policy", "nope", "--episodes", "3", "--out", str(out)]) == 2
     with pytest.raises(SystemExit):
         main(["evaluate", "--policy", "mode1", "--episodes", "0"])
+
+
+def test_sb3_zip_policy_through_the_evaluator(tmp_path):
+    pytest.importorskip("stable_baselines3")
+    from stable_baselines3 import PPO
+
+    from magnav_gym.envs.magnav_env import MagNavEnv
+    from magnav_gym.experiments.evaluate import evaluate
+
+    model = PPO("MlpPolicy", MagNavEnv(overrides={"scenario.horizon": 0.5}), n_steps=64, batch_size=32,
+                n_epochs=1, seed=0, device="cpu")
+    model.learn(64)
+    path = tmp_path / "tiny.zip"
+    model.save(path)
+    res = evaluate(str(path), episodes=2, seed=1, out=str(tmp_path / "ev"), overrides={"scenario.horizon": 0.5},
+                   progress=False, quiet=True)
+    assert res["summary"]["Er"]["n"] == 2 and (tmp_path / "ev" / "trials.csv").is_file()

@@ -1,0 +1,360 @@
+"""``magnav reproduce``: the paper's tables and figures regenerated side by side with its printed values.
+
+Stages (each writes its data before its tables, every file atomically; ``--resume`` skips what exists):
+
+1. Table 4 / Figures 6, 7b -- nominal plant, the Sec. 3 simulation setting (A = -30 mm, omega = 1.26
+   rad/s), one run per mode. Horizon 12 s: Table 4's In values imply runs of >= 110 s for mode 1 and
+   >= 250 s for mode 3, which no single horizon reconciles (MODEL.md C3); we compare NMax and N_rms and
+   list In only for completeness.
+2. Table 5 / Figure 8 -- Monte Carlo, 500 trials per mode, seed 7, the env's Table 1 perturbations
+   (sigma 0.1 on mu_F, k_frD, drive coupling) plus k_r0 (C21b), camera noise. Chunks of trials are
+   stored as they finish, so an interrupted run loses at most one chunk.
+3. Table 2 -- Kruskal-Wallis, pairwise Mann-Whitney U with Holm, Cliff's delta, per metric.
+4. Figure 9 -- Pareto sweep of mode 3: N* in linspace(0.3, 3.0, 25) uN x K_F in logspace(0.05, 5, 12),
+   nominal plant, one run per tuning; non-dominated (Er, NMax) set; Spearman correlations.
+5. Table 6 / Figure 10 -- the same Monte Carlo trials with the shear-thinning drag surrogate.
+
+One parameter set and one set of controller gains for everything; nothing is tuned per table.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ..config import atomic_write_text, make_config, to_dict, versions, write_run_record
+from ..controllers import Mode3, make_policy
+from ..metrics import KEYS
+from . import stats as S
+from .rollout import rollout, trial_seeds
+
+MODES = ("mode1", "mode2", "mode3")
+METRICS4 = ("Er", "ErMax", "In", "NMax")
+UNIT = {"Er": (1e3, "mm"), "ErMax": (1e3, "mm"), "In": (1.0, "N^2 s"), "NMax": (1e6, "uN"),
+        "N_rms": (1e6, "uN")}
+
+# The paper's printed values (Guerra et al. 2026), in SI. None where the value did not survive.
+PAPER_TABLE4 = {  # Sec. 3 simulation, Table 4 (MODEL.md C3, C4)
+    "mode1": {"Er": 4.8e-3, "ErMax": None, "In": 4.4e-10, "NMax": 2.0e-6},
+    "mode2": {"Er": None, "ErMax": None, "In": 3.7e-10, "NMax": 1.9e-6},
+    "mode3": {"Er": None, "ErMax": None, "In": 1.6e-10, "NMax": 0.8e-6},
+}
+PAPER_TABLE5 = {  # Monte Carlo means (MODEL.md §3.5)
+    "mode1": {"Er": 5.81e-3, "ErMax": 11.96e-3, "In": 6.237e-11, "NMax": 2.279e-6},
+    "mode2": {"Er": 5.61e-3, "ErMax": 10.86e-3, "In": 4.332e-11, "NMax": 1.900e-6},
+    "mode3": {"Er": 5.53e-3, "ErMax": 10.57e-3, "In": 1.043e-11, "NMax": 1.233e-6},
+}
+PAPER_TABLE6_CHANGE = 0.01  # "maximum absolute variation ... below" (the value is lost; the issue reads 1 %)
+
+
+def _fmt(k: str, v: float | None) -> str:
+    if v is None or not np.isfinite(v):
+        return "n/a"
+    f, _ = UNIT[k]
+    return f"{v:.3e}" if k == "In" else f"{v * f:.3f}"
+
+
+def _rel(ours: float, paper: float | None) -> str:
+    return "n/a" if paper is None else f"{(ours / paper - 1) * 100:+.1f} %"
+
+
+class _Run:
+    """The results folder: atomic writes, and 'done' checks for --resume."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        path.mkdir(parents=True, exist_ok=True)
+
+    def has(self, name: str) -> bool:
+        return (self.path / name).is_file()
+
+    def save_npz(self, name: str, **arrays) -> None:
+        p = self.path / name
+        p.parent.mkdir(parents=True, exist_ok=True)
+        tmp = p.with_name(f".{p.name}.tmp")
+        with open(tmp, "wb") as fh:
+            np.savez(fh, **arrays)
+        tmp.replace(p)
+
+    def load_npz(self, name: str) -> dict:
+        with np.load(self.path / name, allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}
+
+    def text(self, name: str, text: str) -> None:
+        atomic_write_text(self.path / name, text)
+
+
+# ------------------------------------------------------------------------------------------ stages
+def _monte_carlo(run: _Run, tag: str, overrides: dict, n: int, seed: int, chunk: int, progress: bool,
+                 stop_after: int | None) -> dict[str, dict[str, np.ndarray]]:
+    """Per mode: metrics arrays over n trials, from chunk files (computed where missing)."""
+    cfg = make_config(overrides=overrides)
+    seeds = trial_seeds(seed, n)
+    out: dict[str, dict[str, np.ndarray]] = {}
+    done_chunks = 0
+    for mode in MODES:
+        parts = []
+        for c0 in range(0, n, chunk):
+            name = f"{tag}/{mode}_{c0:04d}.npz"
+            if not run.has(name):
+                if stop_after is not None and done_chunks >= stop_after:
+                    raise KeyboardInterrupt(f"stopped after {stop_after} chunk(s) (test hook)")
+                r = rollout(make_policy(mode, cfg), cfg, seeds[c0:c0 + chunk], progress=progress,
+                            desc=f"{tag} {mode} {c0}")
+                run.save_npz(name, seeds=np.array(r.seeds, dtype=np.int64),
+                             terminated=r.terminated, **{k: r.metrics[k] for k in KEYS})
+                done_chunks += 1
+            parts.append(run.load_npz(name))
+        out[mode] = {k: np.concatenate([p[k] for p in parts]) for k in KEYS + ("seeds", "terminated")}
+    return out
+
+
+def _table4(run: _Run, progress: bool) -> dict:
+    overrides = {"scenario": "sim", "randomization.enabled": False}
+    cfg = make_config(scenario_name="sim", overrides={"randomization.enabled": False})
+    res, traces = {}, {}
+    if run.has("table4/data.npz"):
+        z = run.load_npz("table4/data.npz")
+        for mode in MODES:
+            res[mode] = {k: float(z[f"{mode}_{k}"]) for k in KEYS}
+            traces[mode] = {k.split("__")[1]: z[k] for k in z if k.startswith(f"{mode}__")}
+        return {"metrics": res, "traces": traces, "overrides": overrides}
+    arrays = {}
+    for mode in MODES:
+        r = rollout(make_policy(mode, cfg), cfg, trial_seeds(7, 1), record=True, progress=progress,
+                    desc=f"table4 {mode}")
+        res[mode] = {k: float(r.metrics[k][0]) for k in KEYS}
+        traces[mode] = {k: v[:, 0] for k, v in r.traces.items()}
+        arrays.update({f"{mode}_{k}": np.array(v) for k, v in res[mode].items()})
+        arrays.update({f"{mode}__{k}": v for k, v in traces[mode].items()})
+    run.save_npz("table4/data.npz", **arrays)
+    return {"metrics": res, "traces": traces, "overrides": overrides}
+
+
+def _pareto(run: _Run, quick: bool, progress: bool) -> dict:
+    if run.has("pareto/data.npz"):
+        return run.load_npz("pareto/data.npz")
+    n_star = np.linspace(0.3e-6, 3.0e-6, 5 if quick else 25)
+    k_f = np.logspace(math.log10(0.05), math.log10(5.0), 3 if quick else 12)
+    ns, kf = (a.ravel() for a in np.meshgrid(n_star, k_f, indexing="ij"))
+    cfg = make_config(overrides={"randomization.enabled": False})
+    pol = Mode3(cfg, n_star=ns, k_f=kf)
+    r = rollout(pol, cfg, [trial_seeds(7, 1)[0]] * len(ns), progress=progress, desc="pareto")
+    data = {"n_star": ns, "k_f": kf, **{k: r.metrics[k] for k in KEYS}}
+    run.save_npz("pareto/data.npz", **data)
+    return data
+
+
+def pareto_front(er: np.ndarray, nmax: np.ndarray) -> np.ndarray:
+    """Indices of the non-dominated points (lower Er and lower NMax are better), sorted by Er."""
+    order = np.lexsort((nmax, er))
+    front, best_n = [], np.inf
+    for i in order:
+        if nmax[i] < best_n:
+            front.append(i)
+            best_n = nmax[i]
+    return np.array(front, dtype=int)
+
+
+# ------------------------------------------------------------------------------------------ tables
+def _table_md(title: str, ours: dict, paper: dict, sd: dict | None = None, keys=METRICS4) -> str:
+    lines = [f"### {title}", "", "| mode | metric | ours | paper | ours vs paper |", "|---|---|---|---|---|"]
+    for mode in MODES:
+        for k in keys:
+            o = ours[mode][k]
+            cell = _fmt(k, o) + (f" ± {_fmt(k, sd[mode][k])}" if sd else "")
+            lines.append(f"| {mode} | {k} ({UNIT[k][1]}) | {cell} | {_fmt(k, paper[mode].get(k))} | "
+                         f"{_rel(o, paper[mode].get(k))} |")
+    return "\n".join(lines) + "\n"
+
+
+def _checks(mc: dict, mean: dict, sd: dict, tests: list, shear_change: dict) -> list[tuple[str, bool, str]]:
+    out = []
+    for k in METRICS4:
+        ok = mean["mode3"][k] < mean["mode2"][k] < mean["mode1"][k]
+        out.append((f"Table 5 ordering mode3 < mode2 < mode1 for {k}", ok,
+                    " / ".join(_fmt(k, mean[m][k]) for m in MODES)))
+    rel_sd = sd["mode2"]["NMax"] / mean["mode2"]["NMax"]
+    out.append(("mode 2 NMax nearly the same in every trial (SD/mean < 1 %)", rel_sd < 0.01, f"{rel_sd:.2e}"))
+    for k in ("In", "NMax"):
+        for m in MODES:
+            rel = mean[m][k] / PAPER_TABLE5[m][k] - 1
+            out.append((f"Table 5 {k} {m} within ±20 % of the paper", abs(rel) <= 0.2, f"{rel * 100:+.1f} %"))
+    sig = all(p["significant_0.05"] for t in tests for p in t["pairs"])
+    out.append(("Table 2: every pairwise test significant after Holm", sig,
+                f"max p_holm = {max(p['p_holm'] for t in tests for p in t['pairs']):.2e}"))
+    worst = max(shear_change.values())
+    out.append(("Table 6: shear-thinning changes every mean metric by < 1 %", worst < PAPER_TABLE6_CHANGE,
+                f"max |change| = {worst * 100:.2f} %"))
+    return out
+
+
+# ----------------------------------------------------------------------------------------- figures
+def _figures(run: _Run, t4: dict, mc: dict, pareto: dict, shear: dict, front: np.ndarray) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    made = []
+
+    def save(fig, name):
+        p = run.path / name
+        tmp = p.with_name(f".{p.name}.tmp.png")
+        fig.tight_layout()
+        fig.savefig(tmp, dpi=110)
+        plt.close(fig)
+        tmp.replace(p)
+        made.append(name)
+
+    fig, ax = plt.subplots(3, 3, figsize=(13, 8), sharex=True)
+    for c, mode in enumerate(MODES):
+        tr = t4["traces"][mode]
+        t = tr["t"]
+        ax[0, c].plot(t, tr["x_ref"] * 1e3, "k--", label="x*")
+        ax[0, c].plot(t, tr["x"] * 1e3, label="x")
+        ax[0, c].plot(t, tr["x_m"] * 1e3, alpha=0.7, label="x_m")
+        ax[0, c].set_title(mode)
+        ax[1, c].plot(t, np.degrees(tr["theta_m"]))
+        ax[2, c].plot(t, tr["N"] * 1e6)
+        ax[2, c].set_xlabel("t (s)")
+    ax[0, 0].set_ylabel("position (mm)")
+    ax[0, 0].legend(fontsize=8)
+    ax[1, 0].set_ylabel("magnet tilt (deg)")
+    ax[2, 0].set_ylabel("N (uN)")
+    save(fig, "fig6_time_series.png")
+
+    tr = t4["traces"]["mode3"]
+    fig, ax = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+    ax[0].plot(tr["t"], (tr["x"] - tr["x_m"]) * 1e3)
+    ax[0].set_ylabel("x - x_m (mm)")
+    ax[1].plot(tr["t"], np.degrees(tr["theta_m"]))
+    ax[1].set_ylabel("tilt (deg)")
+    ax[2].plot(tr["t"], tr["N"] * 1e6)
+    ax[2].set_ylabel("N (uN)")
+    ax[2].set_xlabel("t (s)")
+    ax[0].set_title("mode 3: magnet offset, tilt and normal load (Fig. 7b signals)")
+    save(fig, "fig7b_mode3_signals.png")
+
+    fig, ax = plt.subplots(1, 4, figsize=(14, 3.8))
+    for a, k in zip(ax, METRICS4):
+        f, unit = UNIT[k]
+        a.boxplot([mc[m][k] * f for m in MODES], tick_labels=MODES)
+        a.set_title(f"{k} ({unit})")
+    save(fig, "fig8_monte_carlo_boxplots.png")
+
+    fig, ax = plt.subplots(figsize=(7, 5))
+    sc = ax.scatter(pareto["Er"] * 1e3, pareto["NMax"] * 1e6, c=pareto["n_star"] * 1e6, s=14, cmap="viridis")
+    ax.plot(pareto["Er"][front] * 1e3, pareto["NMax"][front] * 1e6, "r.-", label="Pareto front")
+    fig.colorbar(sc, label="N* (uN)")
+    ax.set_xlabel("Er (mm)")
+    ax.set_ylabel("NMax (uN)")
+    ax.legend()
+    save(fig, "fig9_pareto.png")
+
+    fig, ax = plt.subplots(1, 4, figsize=(14, 3.8))
+    x = np.arange(len(MODES))
+    for a, k in zip(ax, METRICS4):
+        f, unit = UNIT[k]
+        a.bar(x - 0.2, [mc[m][k].mean() * f for m in MODES], 0.4, label="Newtonian")
+        a.bar(x + 0.2, [shear[m][k].mean() * f for m in MODES], 0.4, label="shear-thinning")
+        a.set_xticks(x, MODES)
+        a.set_title(f"{k} ({unit})")
+    ax[0].legend(fontsize=8)
+    save(fig, "fig10_shear_thinning.png")
+    return made
+
+
+# ----------------------------------------------------------------------------------------- driver
+def latest_run(root: Path = Path("results")) -> Path | None:
+    runs = sorted(root.glob("reproduce-*"))
+    return runs[-1] if runs else None
+
+
+def reproduce(out: str | None = None, quick: bool = False, resume: bool = False, progress: bool = True,
+              trials: int | None = None, quiet: bool = False, _stop_after_chunks: int | None = None) -> Path:
+    """Regenerate Tables 2, 4, 5, 6 and Figures 6-10 into ``out`` (a new folder by default)."""
+    if resume:
+        path = Path(out) if out else latest_run()
+        if path is None or not path.is_dir():
+            raise FileNotFoundError(f"--resume: no results folder {out or 'results/reproduce-*'} to resume; "
+                                    "run without --resume first")
+        meta = json.loads((path / "settings.json").read_text())
+        quick, trials = meta["quick"], meta["trials"]
+    else:
+        stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+        path = Path(out) if out else Path("results") / f"reproduce-{stamp}{'-quick' if quick else ''}"
+        if path.exists() and any(path.iterdir()):
+            raise FileExistsError(f"{path} exists and is not empty: pass --resume to continue it, or another "
+                                  "--out")
+        trials = trials or (24 if quick else 500)
+    run = _Run(path)
+    chunk = min(trials, 100)
+    if not run.has("settings.json"):
+        run.text("settings.json", json.dumps({"quick": quick, "trials": trials, "seed": 7, "chunk": chunk,
+                                              "versions": versions()}, indent=2))
+        write_run_record(path, make_config(), {"monte_carlo_seed": 7, "trials_per_mode": trials,
+                                               "trial_seeds": trial_seeds(7, trials)})
+    t4 = _table4(run, progress)
+    mc = _monte_carlo(run, "mc", {}, trials, 7, chunk, progress, _stop_after_chunks)
+    shear = _monte_carlo(run, "shear", {"plant.fluid.shear_thinning": True}, trials, 7, chunk, progress,
+                         _stop_after_chunks)
+    pareto = _pareto(run, quick, progress)
+
+    mean = {m: {k: float(np.mean(mc[m][k])) for k in KEYS} for m in MODES}
+    sd = {m: {k: float(np.std(mc[m][k], ddof=1)) for k in KEYS} for m in MODES}
+    tests = S.comparison_table({k: {m: mc[m][k] for m in MODES} for k in METRICS4})
+    shear_mean = {m: {k: float(np.mean(shear[m][k])) for k in KEYS} for m in MODES}
+    shear_change = {(m, k): abs(shear_mean[m][k] / mean[m][k] - 1) for m in MODES for k in METRICS4}
+    front = pareto_front(pareto["Er"], pareto["NMax"])
+    from scipy.stats import spearmanr
+
+    rho_all = float(spearmanr(pareto["Er"], pareto["NMax"]).statistic)
+    rho_front = float(spearmanr(pareto["k_f"][front], pareto["Er"][front]).statistic) if len(front) > 2 else math.nan
+    figures = _figures(run, t4, mc, pareto, shear, front)
+    checks = _checks(mc, mean, sd, tests, shear_change)
+
+    t4m = t4["metrics"]
+    md = [f"# magnav reproduce{' (quick)' if quick else ''}", "",
+          f"Monte Carlo: {trials} trials per mode, seed 7; profile P; one parameter set and one set of gains.",
+          "Relative differences are ours / paper - 1. Figures: " + ", ".join(figures) + ".", "",
+          "## Checks against the paper's claims", "", "| claim | holds | measured |", "|---|---|---|"]
+    md += [f"| {c} | {'yes' if ok else '**missed**'} | {v} |" for c, ok, v in checks]
+    md += ["", _table_md("Table 4 (nominal plant, sim setting A = -30 mm, omega = 1.26 rad/s, T = 12 s)",
+                         t4m, PAPER_TABLE4),
+           "N_rms (uN), horizon-independent: " + ", ".join(f"{m} {t4m[m]['N_rms'] * 1e6:.3f}" for m in MODES)
+           + ". Table 4's In implies >= 110 s runs (C3): In is not comparable at 12 s.", "",
+           _table_md(f"Table 5 (Monte Carlo, n = {trials} per mode, mean ± SD)", mean, PAPER_TABLE5, sd), "",
+           "### Table 2 (Kruskal-Wallis; Mann-Whitney U, Holm; Cliff's delta)", "", S.to_markdown(tests), "",
+           "### Table 6 (shear-thinning surrogate vs Newtonian drag, same trials)", "",
+           "| mode | metric | Newtonian | shear-thinning | change |", "|---|---|---|---|---|"]
+    md += [f"| {m} | {k} | {_fmt(k, mean[m][k])} | {_fmt(k, shear_mean[m][k])} | "
+           f"{(shear_mean[m][k] / mean[m][k] - 1) * 100:+.3f} % |" for m in MODES for k in METRICS4]
+    best = front[np.argmin(pareto["Er"][front])] if len(front) else 0
+    md += ["", f"### Figure 9 (Pareto sweep, {len(pareto['Er'])} tunings of mode 3)", "",
+           f"Non-dominated tunings: {len(front)}; their N* values (uN): "
+           f"{sorted({round(float(v) * 1e6, 2) for v in pareto['n_star'][front]})}.",
+           f"Spearman rho(Er, NMax) over all tunings: {rho_all:+.2f}; along the front rho(K_F, Er): "
+           f"{rho_front:+.2f}. Lowest-Er tuning: N* = {pareto['n_star'][best] * 1e6:.2f} uN, "
+           f"K_F = {pareto['k_f'][best]:.3g}, Er = {pareto['Er'][best] * 1e3:.3f} mm, "
+           f"NMax = {pareto['NMax'][best] * 1e6:.3f} uN.",
+           "The paper: the Pareto set concentrates at the lowest N*, and along it a stronger inner loop lowers "
+           "Er at a modest NMax increase.", ""]
+    run.text("report.md", "\n".join(md) + "\n")
+    summary = {"checks": [{"claim": c, "holds": ok, "measured": v} for c, ok, v in checks],
+               "table4": t4m, "table5": {"mean": mean, "sd": sd}, "table2": tests,
+               "table6": shear_mean, "pareto": {"front": front.tolist(), "rho_all": rho_all,
+                                                "rho_front": rho_front},
+               "config": to_dict(make_config())}
+    run.text("report.json", json.dumps(summary, indent=2, default=float))
+    if not quiet:
+        print(f"wrote {path}/report.md")
+        head = _table_md(f"Table 5 (Monte Carlo, n = {trials} per mode, mean ± SD)", mean, PAPER_TABLE5, sd)
+        print(head)
+        for c, ok, v in checks:
+            print(f"  [{'ok' if ok else 'MISSED'}] {c}: {v}")
+    return path
