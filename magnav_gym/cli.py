@@ -12,40 +12,28 @@ from pathlib import Path
 import numpy as np
 
 
-class PositionPI:
-    """Position-only law of MODEL.md §5.2 (the paper's mode 1), from the observation alone:
-    x_m_ref = x* + K (x* - x') + K_i sum (x* - x') T, theta_ref = 0. Actions in absolute mode."""
-
-    def __init__(self, layout, period: float, x_range: float, k: float = 1.0, k_i: float = 0.5):
-        self.layout, self.period, self.x_range, self.k, self.k_i = layout, period, x_range, k, k_i
-        self.integral = 0.0
-
-    def __call__(self, obs: np.ndarray) -> np.ndarray:
-        e = self.layout.get(obs, "x_ref") - self.layout.get(obs, "x_cam")
-        self.integral += e * self.period
-        x_ref = self.layout.get(obs, "x_ref") + self.k * e + self.k_i * self.integral
-        return np.array([x_ref / self.x_range, 0.0], dtype=np.float32)
-
-
 def run_episode(scenario: str = "mc", seed: int = 0, seconds: float | None = None, out: str | None = "runs/demo",
                 config: str | None = None, quiet: bool = False) -> dict:
-    """Run one episode of the position-only law; write metrics.json, run.yaml and run.png to ``out``."""
+    """Run one episode of the paper's mode 1 (position only); write metrics.json, run.yaml, run.png."""
     import gymnasium as gym
 
     import magnav_gym  # noqa: F401
     from magnav_gym.config import atomic_write_text, write_run_record
+    from magnav_gym.controllers import Mode1
     from magnav_gym.physics import plant as P
 
     overrides = {"scenario.horizon": seconds} if seconds else None
     env = gym.make("MagNav-v0", config=config, scenario=None if config else scenario, overrides=overrides,
                    max_episode_steps=-1)
     core = env.unwrapped.core
-    policy = PositionPI(env.unwrapped.layout, core.period, env.unwrapped.config.action.x_range)
-    obs, info0 = env.reset(seed=seed)
+    policy = Mode1(env.unwrapped.config)
+    obs, info0 = env.reset(seed=seed, options=policy.reset_options())
+    state = None
     rows = {k: [] for k in ("t", "x_ref", "x", "x_m", "theta_m", "N", "x_cam")}
     t0 = time.perf_counter()
     while True:
-        obs, r, term, trunc, info = env.step(policy(obs))
+        action, state = policy.predict(obs, state)
+        obs, r, term, trunc, info = env.step(action)
         s = info["state"]
         for k, v in (("t", s[P.S_T]), ("x_ref", info["x_ref"]), ("x", s[P.S_X]), ("x_m", s[P.S_XM]),
                      ("theta_m", s[P.S_TH]), ("N", info["normal_force_max"]),
@@ -55,7 +43,7 @@ def run_episode(scenario: str = "mc", seed: int = 0, seconds: float | None = Non
             break
     wall = time.perf_counter() - t0
     m = info["metrics"]
-    line = (f"MagNav-v0 [{scenario}, seed {seed}, position-only law, {m['T']:.1f} s]: "
+    line = (f"MagNav-v0 [{scenario}, seed {seed}, mode 1 (position only), {m['T']:.1f} s]: "
             f"Er {m['Er'] * 1e3:.3f} mm | ErMax {m['ErMax'] * 1e3:.3f} mm | In {m['In']:.3e} N^2 s | "
             f"NMax {m['NMax'] * 1e6:.3f} uN | N_rms {m['N_rms'] * 1e6:.3f} uN | "
             f"{'terminated' if term else 'truncated'} | {len(rows['t'])} steps in {wall:.2f} s")
@@ -105,7 +93,7 @@ def _plot(rows: dict, path: Path, n_limit: float) -> Path:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="magnav", description=__doc__)
     sub = ap.add_subparsers(dest="cmd", required=True)
-    r = sub.add_parser("run", help="one episode of MagNav-v0 with the position-only law; metrics + PNG")
+    r = sub.add_parser("run", help="one episode of MagNav-v0 under the paper's mode 1; metrics + PNG")
     r.add_argument("--scenario", default="mc", help="preset: mc (default), sim, bench, random")
     r.add_argument("--config", default=None, help="a YAML env config (overrides --scenario)")
     r.add_argument("--seed", type=int, default=0)

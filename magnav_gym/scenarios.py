@@ -10,7 +10,7 @@ Presets (``SCENARIOS``):
   training controllers that generalise beyond one sine.
 
 Randomisation draws each listed parameter per episode, with an explicit mode:
-``scale`` v (1 + sigma xi), ``offset`` v + sigma xi, ``absolute`` v = sigma xi + mean... (see ``Perturbation``).
+``scale`` v (1 + sigma xi), ``offset`` v + sigma xi, ``absolute`` loc + sigma xi (see ``Perturbation``).
 """
 
 from __future__ import annotations
@@ -99,19 +99,6 @@ def scenario(name: str) -> ScenarioParams:
         raise ParameterError(f"unknown scenario {name!r}; presets: {sorted(SCENARIOS)}") from None
 
 
-def reference_value(row: np.ndarray, t):
-    """x*(t) and x*'(t) for a reference row (t scalar or array)."""
-    t = np.asarray(t, dtype=float)
-    x = np.full(t.shape, row[0])
-    v = np.zeros(t.shape)
-    for j in range(N_REF_COMPONENTS):
-        a, w, p = row[1 + 3 * j: 4 + 3 * j]
-        if a != 0.0:
-            x = x + a * np.sin(w * t + p)
-            v = v + a * w * np.cos(w * t + p)
-    return x, v
-
-
 @nb.njit(cache=True)
 def reference_at(row, t):
     """x*(t), x*'(t) of one reference row."""
@@ -125,15 +112,6 @@ def reference_at(row, t):
             x += a * math.sin(ph)
             v += a * w * math.cos(ph)
     return x, v
-
-
-def reference_batch(rows: np.ndarray, times: np.ndarray):
-    """x*, x*' for reference rows (N, R) at times (N, K): two (N, K) arrays."""
-    amp = rows[:, 1::3][:, None, :]
-    om = rows[:, 2::3][:, None, :]
-    ph = rows[:, 3::3][:, None, :]
-    arg = om * times[:, :, None] + ph
-    return rows[:, :1] + np.sum(amp * np.sin(arg), axis=2), np.sum(amp * om * np.cos(arg), axis=2)
 
 
 # ---------------------------------------------------------------------------------- randomisation

@@ -20,7 +20,6 @@ from .. import metrics as _metrics
 from ..config import EnvConfig
 from ..params import force_scale
 from ..physics import plant as P
-from ..physics.contact import REGIME_NAMES
 from ..physics.forces import force_table
 from ..metrics import accumulate
 from ..scenarios import apply_perturbation, reference_at
@@ -317,8 +316,3 @@ class MagNavCore:
                          self.frame[i] * self.period, self.reference[i], self._preview_t0,
                          self.prev_action[i], self._inv_scales, self._enc_res)
         return obs
-
-    def true_state(self, i: int) -> dict[str, float]:
-        d = dict(zip(P.STATE_FIELDS, self.state[i].tolist()))
-        d["regime_name"] = REGIME_NAMES[int(self.diag[i, P.D_REG])]
-        return d

@@ -5,7 +5,6 @@ from __future__ import annotations
 from typing import Any
 
 import gymnasium as gym
-import numpy as np
 
 from ..config import EnvConfig, make_config, to_dict
 from ..physics import plant as P

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
@@ -90,13 +89,3 @@ class MagNavVectorEnv(VectorEnv):
         self._autoreset = done
         self._obs = obs
         return obs, rew, term, trunc, infos
-
-
-def make_sb3_vec_env(num_envs: int, **env_kwargs):
-    """An SB3 ``VecEnv`` (same-step autoreset, ``terminal_observation`` in infos) over ``MagNavCore``."""
-    from .sb3 import MagNavSB3VecEnv
-
-    return MagNavSB3VecEnv(num_envs, **env_kwargs)
-
-
-__all__ = ["MagNavVectorEnv", "make_sb3_vec_env", "gym"]
