@@ -212,13 +212,17 @@ def test_table_vs_exact():
     np.testing.assert_allclose(Gn, Fn, rtol=1e-9, atol=1e-9 * FULL_SCALE)
 
 
-def test_table_beyond_range_uses_closed_form():
-    """Outside the tabulated dx range the lookup falls back to the closed form."""
+def test_table_beyond_range_uses_dipole_far_field():
+    """Outside the tabulated dx range (+-60 mm) the lookup falls back to the point-dipole far field:
+    within 2 % of the closed form at the edge, and closer further out ((L/r)^4 for a cube)."""
     tab = force_table(P)
-    dx = np.array([-0.08, 0.07, 0.2])
-    G = tab.lookup(dx, 0.3) * P.force_constant
-    F = magnetic_force(_offsets(dx), 0.3, P)[:, [0, 2]]
-    np.testing.assert_allclose(G, F, rtol=1e-8, atol=1e-20)
+    for dx, rtol in ((np.array([-0.0605, 0.061]), 0.02), (np.array([-0.2, 0.2]), 2e-4)):
+        G = tab.lookup(dx, 0.3) * P.force_constant
+        F = magnetic_force(_offsets(dx), 0.3, P)[:, [0, 2]]
+        np.testing.assert_allclose(G, F, rtol=rtol)
+    inside = tab.lookup(np.array([0.0599]), 0.3) * P.force_constant
+    edge = tab.lookup(np.array([0.0601]), 0.3) * P.force_constant
+    np.testing.assert_allclose(inside, edge, rtol=0.03)  # no jump at the edge beyond the dipole error
 
 
 def test_demagnetization_factor():

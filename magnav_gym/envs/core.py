@@ -25,7 +25,8 @@ from ..metrics import accumulate
 from ..scenarios import apply_perturbation, reference_at
 from . import reward as R
 from .reward import frame_terms
-from .spaces import OBS_BOUND, ObservationLayout, action_limits, action_space, apply_actions
+from .spaces import (OBS_BOUND, ObservationLayout, _apply_actions, action_limits, action_space, apply_actions,
+                     raise_bad_action)
 
 NOISE_BLOCK = 512  # frames of camera noise drawn at once per env (same stream for any batch size)
 
@@ -42,6 +43,7 @@ class _CameraNoise:
         self.block = np.zeros((n, NOISE_BLOCK, 2))
         self.pos = np.zeros(n, dtype=np.int64)
         self._rows = np.arange(n)
+        self.frames_left = 0  # frames every env can still draw before some block must be refilled
 
     def start(self, i: int, rng: np.random.Generator) -> None:
         self.rngs[i] = rng
@@ -49,12 +51,14 @@ class _CameraNoise:
         self.pos[i] = 0
 
     def refill(self, mask: np.ndarray) -> None:
-        """Draw the next block for the envs in ``mask`` whose block is used up."""
-        if self.pos.max() < NOISE_BLOCK:
+        """Draw the next block for the envs in ``mask`` whose block is used up (one frame is drawn next)."""
+        if self.frames_left > 0:  # cheap path: no block can run out this frame
+            self.frames_left -= 1
             return
         for i in np.flatnonzero((self.pos >= NOISE_BLOCK) & mask):
             self.block[i] = self.rngs[i].standard_normal((NOISE_BLOCK, 2))
             self.pos[i] = 0
+        self.frames_left = NOISE_BLOCK - int(self.pos.max()) - 1
 
     def next(self, idx: np.ndarray) -> np.ndarray:
         pos = self.pos[idx]
@@ -158,6 +162,22 @@ INFO_COLUMNS = (
 )
 
 
+@nb.njit(cache=True)
+def _step_serial(raw_a, a, command, incremental, limits, state, packed, reference, tdata, tmeta, diag, n_sub,
+                 h, frame, prev_a, post):
+    """actions -> plant -> post-processing for a small batch in one call (dispatch costs more than the
+    work at N = 1). Returns -1, or the flat index of a non-finite action (then nothing has changed)."""
+    bad = _apply_actions(raw_a, a, command, incremental, limits)
+    if bad >= 0:
+        return bad
+    for i in range(state.shape[0]):
+        P._advance_one(i, state, command, packed, reference, tdata, tmeta, diag, n_sub, h)
+        frame[i] += 1
+    _frame_post(state, diag, a, prev_a, frame, *post)
+    prev_a[:] = a
+    return -1
+
+
 class MagNavCore:
     def __init__(self, config: EnvConfig, num_envs: int):
         self.config = config
@@ -170,6 +190,7 @@ class MagNavCore:
         self.period = base.control_period
         self.substeps = base.substeps
         self.substep = base.substep
+        self._post = None
         self.max_frames = int(math.ceil(config.scenario.horizon / self.period - 1e-9))
         self.layout = ObservationLayout(config.observation)
         self.observation_space = self.layout.space()
@@ -198,10 +219,32 @@ class MagNavCore:
         self._enc_res = np.array([sens.encoder_resolution_x, sens.encoder_resolution_theta])
         self._weights = R.weights(config.reward, self.force_scale)
         self._action_limits = action_limits(config.action)
+        self._incremental = config.action.mode == "incremental"
+        self._a = np.zeros((n, 2))
         self._lost_distance = config.termination.lost_distance
         self._true = np.ones(n, dtype=bool)
         self._obs_buf = np.zeros((n, len(self.layout)), dtype=np.float32)
         self._out = np.zeros((n, _O_N))
+
+    @property
+    def max_frames(self) -> int:
+        """Frames per episode (the horizon); settable, e.g. to a registered ``max_episode_steps``."""
+        return self._max_frames
+
+    @max_frames.setter
+    def max_frames(self, value: int) -> None:
+        self._max_frames = int(value)
+        self._post = None
+
+    def _post_args(self) -> tuple:
+        """_frame_post's arguments after (state, diag, a, prev_a, frame); all updated in place, so the
+        tuple is built once (rebuilt when max_frames changes)."""
+        if self._post is None:
+            self._post = (self._max_frames, self._lost_distance, self.period, self._weights, self.camera,
+                          self.camera_prev, self._noise.block, self._noise.pos, self._true, self._sigma,
+                          self._radius, self._latency, self.reference, self._preview_t0, self._inv_scales,
+                          self._enc_res, self.metrics.acc, self._obs_buf, self._out)
+        return self._post
 
     # ------------------------------------------------------------------------------------ reset
     def reset_env(self, i: int, seed: int | None, options: dict | None) -> tuple[np.ndarray, dict]:
@@ -257,20 +300,28 @@ class MagNavCore:
         ``skip`` (bool, (N,)): envs about to be reset (next-step autoreset); their plants are advanced
         but they draw no camera noise, so their streams stay those of a single env.
         """
-        a = apply_actions(actions, self.command, self.config.action, self._action_limits)
-        P.advance(self.state, self.command, self.packed, self.reference, self.table, self.substeps,
-                  self.substep, self.diag)
-        self.frame += 1
-        sample = self._true if skip is None else ~skip
+        raw_a = np.asarray(actions, dtype=np.float64).reshape(self.command.shape)
+        post = self._post_args()
+        if skip is None:
+            sample = self._true
+        else:
+            sample = ~skip
+            post = post[:8] + (sample,) + post[9:]
         self._noise.refill(sample)
-        out = self._out
-        _frame_post(self.state, self.diag, a, self.prev_action, self.frame, self.max_frames,
-                    self._lost_distance, self.period, self._weights, self.camera, self.camera_prev,
-                    self._noise.block, self._noise.pos, sample, self._sigma, self._radius, self._latency,
-                    self.reference, self._preview_t0, self._inv_scales, self._enc_res, self.metrics.acc,
-                    self._obs_buf, out)
-        self.prev_action = a
-        o = out.copy()
+        if self.num_envs < P.PARALLEL_THRESHOLD:  # one compiled call for the whole step
+            bad = _step_serial(raw_a, self._a, self.command, self._incremental, self._action_limits,
+                               self.state, self.packed, self.reference, self.table.data, self.table.meta,
+                               self.diag, self.substeps, self.substep, self.frame, self.prev_action, post)
+            if bad >= 0:
+                raise_bad_action(raw_a, bad)
+        else:  # the plant in parallel threads, the rest serial
+            apply_actions(raw_a, self.command, self.config.action, self._action_limits, out=self._a)
+            P.advance(self.state, self.command, self.packed, self.reference, self.table, self.substeps,
+                      self.substep, self.diag)
+            self.frame += 1
+            _frame_post(self.state, self.diag, self._a, self.prev_action, self.frame, *post)
+            self.prev_action[:] = self._a
+        o = self._out.copy()
         terminated = o[:, _O_TERM] != 0.0
         truncated = (o[:, _O_TRUNC] != 0.0) & ~terminated
         return self._obs_buf.copy(), o[:, _O_REW], terminated, truncated, (o, self.diag.copy(), self.state.copy())

@@ -72,20 +72,25 @@ def action_limits(p: ActionParams) -> np.ndarray:
     return np.array([p.x_range, p.theta_range, p.x_step, p.theta_step])
 
 
-def apply_actions(actions, command: np.ndarray, p: ActionParams, limits: np.ndarray | None = None) -> np.ndarray:
+def apply_actions(actions, command: np.ndarray, p: ActionParams, limits: np.ndarray | None = None,
+                  out: np.ndarray | None = None) -> np.ndarray:
     """Clip a (N, 2) action batch to [-1, 1] and turn it into drive setpoints, updating ``command`` in place
     (absolute: x_m_ref = a_x x_range, theta_ref = a_theta theta_range; incremental: command += a * step,
     clipped to the ranges). Returns the clipped actions. NaN or infinite actions raise ``ValueError``
     naming the entry, and leave ``command`` untouched."""
     raw = np.asarray(actions, dtype=np.float64).reshape(command.shape)
-    a = np.empty_like(raw)
+    a = np.empty_like(raw) if out is None else out
     lim = action_limits(p) if limits is None else limits
     bad = _apply_actions(raw, a, command, p.mode == "incremental", lim)
     if bad >= 0:
-        i, j = divmod(bad, 2)
-        raise ValueError(f"action contains a non-finite value {raw[i, j]!r} at index {(i, j)}: "
-                         "actions must be finite numbers in [-1, 1] (a diverged policy?)")
+        raise_bad_action(raw, bad)
     return a
+
+
+def raise_bad_action(raw: np.ndarray, bad: int):
+    i, j = divmod(bad, 2)
+    raise ValueError(f"action contains a non-finite value {raw[i, j]!r} at index {(i, j)}: "
+                     "actions must be finite numbers in [-1, 1] (a diverged policy?)")
 
 
 def action_for_setpoints(sp: np.ndarray, previous: np.ndarray, p: ActionParams) -> np.ndarray:

@@ -220,6 +220,7 @@ def _figures(run: _Run, t4: dict, mc: dict, pareto: dict, shear: dict, front: np
         ax[0, c].plot(t, tr["x_m"] * 1e3, alpha=0.7, label="x_m")
         ax[0, c].set_title(mode)
         ax[1, c].plot(t, np.degrees(tr["theta_m"]))
+        ax[1, c].ticklabel_format(useOffset=False)
         ax[2, c].plot(t, tr["N"] * 1e6)
         ax[2, c].set_xlabel("t (s)")
     ax[0, 0].set_ylabel("position (mm)")

@@ -107,8 +107,8 @@ class ForceTable:
         return t0 + np.arange(n) / inv
 
     def lookup(self, dx, theta) -> np.ndarray:
-        """Bilinear G at (dx, theta) (arrays broadcast); returns (..., 2). Falls back to the closed form
-        outside the dx range."""
+        """Bilinear G at (dx, theta) (arrays broadcast); returns (..., 2). Beyond the dx range: the
+        point-dipole far field (``dipole_half_grad_h2``)."""
         dx_b, th_b = np.broadcast_arrays(np.asarray(dx, float), np.asarray(theta, float))
         out = np.empty(dx_b.shape + (2,))
         table_lookup_many(self.data, self.meta, np.ascontiguousarray(dx_b).reshape(-1),
@@ -181,27 +181,44 @@ def wrap_half_pi(theta):
 
 
 @nb.njit(cache=True, fastmath=_FM)
+def dipole_half_grad_h2(dx, dy, dz, theta, volume):
+    """(1/2) grad |h|^2 (x and z) of the magnet's point-dipole far field, h = H/M: the table's fallback
+    beyond its dx range. With e = (sin, 0, cos) and q = e . r, |h|^2 = C (3 q^2 r^-8 + r^-6),
+    C = (V / 4 pi)^2, so (1/2) d|h|^2/dx_i = C (3 q e_i r^-8 - 12 q^2 x_i r^-10 - 3 x_i r^-8).
+    For a cube the error falls as (L/r)^4 (the quadrupole vanishes): ~1e-2 at the 60 mm table edge."""
+    ex = math.sin(theta)
+    ez = math.cos(theta)
+    r2 = dx * dx + dy * dy + dz * dz
+    q = ex * dx + ez * dz
+    c = (volume / (4.0 * math.pi)) ** 2
+    r8 = 1.0 / (r2 * r2 * r2 * r2)
+    r10 = r8 / r2
+    gx = c * (3.0 * q * ex * r8 - 12.0 * q * q * dx * r10 - 3.0 * dx * r8)
+    gz = c * (3.0 * q * ez * r8 - 12.0 * q * q * dz * r10 - 3.0 * dz * r8)
+    return gx, gz
+
+
+@nb.njit(cache=True, fastmath=_FM)
 def table_lookup(data, meta, dx, theta):
-    """Bilinear (G_x, G_z) at (dx, theta); closed form outside the tabulated dx range."""
+    """Bilinear (G_x, G_z) at (dx, theta); the point-dipole far field beyond the tabulated dx range
+    (kept cheap on purpose: inlining the full closed form here doubles the cost of every lookup)."""
     u = (dx - meta[0]) * meta[1]
-    n_dx = int(meta[2])
-    if not (u >= 0.0 and u < n_dx - 1):
-        return half_grad_h2_xz(dx, -meta[7], meta[6], theta, meta[8], meta[9], meta[10])
+    if not (u >= 0.0 and u < meta[2] - 1.0):
+        return dipole_half_grad_h2(dx, -meta[7], meta[6], theta, 8.0 * meta[8] * meta[9] * meta[10])
     i = int(u)
     fu = u - i
     v = (wrap_half_pi(theta) - meta[3]) * meta[4]
-    n_th = int(meta[5])
-    j = int(v)
-    if j > n_th - 2:
-        j = n_th - 2
+    j = min(int(v), int(meta[5]) - 2)
     fv = v - j
-    w00 = (1.0 - fu) * (1.0 - fv)
-    w01 = fu * (1.0 - fv)
-    w10 = (1.0 - fu) * fv
-    w11 = fu * fv
-    gx = w00 * data[j, i, 0] + w01 * data[j, i + 1, 0] + w10 * data[j + 1, i, 0] + w11 * data[j + 1, i + 1, 0]
-    gz = w00 * data[j, i, 1] + w01 * data[j, i + 1, 1] + w10 * data[j + 1, i, 1] + w11 * data[j + 1, i + 1, 1]
-    return gx, gz
+    d00 = data[j, i]
+    d01 = data[j, i + 1]
+    d10 = data[j + 1, i]
+    d11 = data[j + 1, i + 1]
+    ax = d00[0] + fu * (d01[0] - d00[0])
+    bx = d10[0] + fu * (d11[0] - d10[0])
+    az = d00[1] + fu * (d01[1] - d00[1])
+    bz = d10[1] + fu * (d11[1] - d10[1])
+    return ax + fv * (bx - ax), az + fv * (bz - az)
 
 
 @nb.njit(cache=True, fastmath=_FM)
