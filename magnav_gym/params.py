@@ -112,12 +112,16 @@ class MOParams:
     demagnetization: bool = _p(
         False, "-", "std: sphere demag factor 1/3; off by default to stay paper-faithful (§1.4)",
         "use chi_e = chi/(1 + chi/3)")
+    charge: float = _p(0.0, "C", "paper Eq. 7: electrostatics estimated at 1e-12-1e-13 N and excluded; "
+                       "a switch with q_e = 0 by default (MODEL.md §1.9)")
 
     def __post_init__(self) -> None:
         self.validate()
 
     def validate(self) -> None:
         _positive(self, "radius", "mass", "density", "susceptibility")
+        if not math.isfinite(self.charge):
+            raise ParameterError(f"MOParams.charge = {self.charge!r} C: must be finite")
         if self.radius > 0.01:
             raise ParameterError(
                 f"MOParams.radius = {self.radius} m is larger than the channel: did you pass mm?")
@@ -155,13 +159,14 @@ class FluidParams:
     flow_index: float = _p(0.75, "-", "reconstructed: power-law n of blood fits (0.7-0.8)")
     reference_speed: float = _p(1e-3, "m/s", "reconstructed: u_ref of the surrogate")
     speed_regularization: float = _p(1e-4, "m/s", "reconstructed: eps_u keeps mu_eff finite at u = 0")
+    permittivity: float = _p(80.0, "-", "std: relative permittivity of water (electrostatic option only)")
 
     def __post_init__(self) -> None:
         self.validate()
 
     def validate(self) -> None:
         _positive(self, "density", "wall_factor", "min_gap", "flow_index", "reference_speed",
-                  "speed_regularization")
+                  "speed_regularization", "permittivity")
         _nonnegative(self, "drag_coefficient")
         _choice(self, "drag_law", ("linear", "schiller_naumann"))
         if not math.isfinite(self.velocity):
@@ -372,6 +377,11 @@ class PlantParams:
     def force_constant(self) -> float:
         """mu0 chi_e V M^2 (N m): F_m = force_constant * (h . grad) h with h = H / M."""
         return MU0 * self.mo.chi_effective * self.mo.volume * self.magnet.magnetization**2
+
+    @property
+    def electrostatic_constant(self) -> float:
+        """q_e^2 / (16 pi eps0 eps) (N m^2): image-charge attraction F_el = constant / delta^2 (Eq. 7)."""
+        return self.mo.charge**2 / (16.0 * math.pi * 8.8541878128e-12 * self.fluid.permittivity)
 
     @property
     def viscosity(self) -> float:

@@ -285,3 +285,21 @@ def test_roll_to_slip_direction():
         if not (reg == SLIP and f_fr == pytest.approx(-fk, rel=1e-6) and xd1 > r * phid1):
             wrong.append((xd, reg, f_fr))
     assert not wrong, f"{len(wrong)}/200 wrong, e.g. {wrong[:3]}"
+
+
+def test_electrostatic_switch_adds_image_force_to_normal_load():
+    """Eq. 7 option: F_el = q^2 / (16 pi eps0 eps delta^2) toward the wall adds to N in contact
+    (delta = delta_min there). q_e = 0 (default) leaves the plant unchanged."""
+    import math
+
+    from magnav_gym.params import replace as prepl
+
+    base = P
+    q = 2e-12  # C: F_el = 2e-12^2 / (16 pi 8.854e-12 80 (5e-6)^2) ~ 4.5e-9 N at the 5 um roughness gap
+    charged = prepl(base, **{"mo.charge": q})
+    f_el = q**2 / (16 * math.pi * 8.8541878128e-12 * 80.0 * base.fluid.min_gap**2)
+    assert charged.electrostatic_constant / base.fluid.min_gap**2 == pytest.approx(f_el)
+    s = pl.initial_state(base)
+    _, d0 = pl.plant_step(s, [0.0, 0.0], base)
+    _, d1 = pl.plant_step(s, [0.0, 0.0], charged)
+    assert d1[0, pl.D_N] - d0[0, pl.D_N] == pytest.approx(f_el, rel=1e-9)

@@ -42,7 +42,6 @@ class _CameraNoise:
         self.rngs: list[np.random.Generator | None] = [None] * n
         self.block = np.zeros((n, NOISE_BLOCK, 2))
         self.pos = np.zeros(n, dtype=np.int64)
-        self._rows = np.arange(n)
         self.frames_left = 0  # frames every env can still draw before some block must be refilled
 
     def start(self, i: int, rng: np.random.Generator) -> None:

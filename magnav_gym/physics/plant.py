@@ -57,14 +57,14 @@ PARAM_FIELDS = (
     "contact_model", "k_c", "c_c", "wall_z", "k_s", "k_d", "b1n", "b3n", "k_r0", "gamma",
     "drive_model", "x_L", "x_R", "x_ke", "x_km", "x_eta", "x_J", "x_b", "x_ratio", "x_kp", "x_kd",
     "th_L", "th_R", "th_ke", "th_km", "th_eta", "th_J", "th_b", "th_ratio", "th_kp", "th_kd",
-    "u_max", "x_min", "x_max", "tau_lag", "force_model", "n_limit",
+    "u_max", "x_min", "x_max", "tau_lag", "force_model", "n_limit", "el_const",
 )
 (P_M, P_J, P_R, P_W, P_FC, P_A, P_B, P_C, P_Y0, P_ZM, P_D,
  P_MU, P_BETA0, P_DMIN, P_NU, P_RHOF, P_LAW, P_SHEAR, P_NFLOW, P_UREF, P_EPSU,
  P_CONTACT, P_KC, P_CC, P_WALL, P_KS, P_KD, P_B1N, P_B3N, P_KR0, P_GAMMA,
  P_DRIVE, P_XL, P_XR, P_XKE, P_XKM, P_XETA, P_XJ, P_XB, P_XRATIO, P_XKP, P_XKD,
  P_TL, P_TR, P_TKE, P_TKM, P_TETA, P_TJ, P_TB, P_TRATIO, P_TKP, P_TKD,
- P_UMAX, P_XMIN, P_XMAX, P_TAU, P_FMODEL, P_NLIM) = range(len(PARAM_FIELDS))
+ P_UMAX, P_XMIN, P_XMAX, P_TAU, P_FMODEL, P_NLIM, P_EL) = range(len(PARAM_FIELDS))
 
 CONTACT_CONSTRAINT, CONTACT_KV = 0, 1
 DRIVE_DC, DRIVE_LAG = 0, 1
@@ -99,7 +99,7 @@ def pack_params(params: PlantParams, n_limit: float = DEFAULT_N_LIMIT) -> np.nda
         "th_kd": dr.kd_theta, "u_max": dr.voltage_limit, "x_min": dr.x_min, "x_max": dr.x_max,
         "tau_lag": dr.lag_time_constant,
         "force_model": FORCE_EXACT if params.numerics.force_model == "exact" else FORCE_TABLE,
-        "n_limit": n_limit,
+        "n_limit": n_limit, "el_const": params.electrostatic_constant,
     }
     return np.array([float(v[k]) for k in PARAM_FIELDS])
 
@@ -214,7 +214,7 @@ def _advance_one(i, state, cmd, prm, ref, tdata, tmeta, diag, n_sub, h):
     wall, beta0, dmin, nu, mu = p[P_WALL], p[P_BETA0], p[P_DMIN], p[P_NU], p[P_MU]
     law, shear, nflow, uref, epsu, rhof = p[P_LAW], p[P_SHEAR] != 0.0, p[P_NFLOW], p[P_UREF], p[P_EPSU], p[P_RHOF]
     constraint = p[P_CONTACT] == CONTACT_CONSTRAINT
-    weight, kc, cc = p[P_W], p[P_KC], p[P_CC]
+    weight, kc, cc, el = p[P_W], p[P_KC], p[P_CC], p[P_EL]
     inertia, ks, kd, b1n, b3n, kr0, gamma = p[P_J], p[P_KS], p[P_KD], p[P_B1N], p[P_B3N], p[P_KR0], p[P_GAMMA]
     for _ in range(n_sub):
         # 1. drives -> magnet pose
@@ -247,12 +247,16 @@ def _advance_one(i, state, cmd, prm, ref, tdata, tmeta, diag, n_sub, h):
         f_dx = -c_lin * u
         c_rot = drag_coefficient(abs(r * phid), mu, beta, law, shear, nflow, uref, epsu, rhof, r)
         t_d = -(4.0 / 3.0) * c_rot * r * r * phid
-        # 4. gravity-buoyancy and the normal reaction
+        # 4. gravity-buoyancy, the (optional) electrostatic image force toward the wall, normal reaction
+        f_el = 0.0
+        if el != 0.0:
+            g_el = max(gap, dmin)
+            f_el = el / (g_el * g_el)
         if constraint:
-            n = normal_constraint(fmz, weight, 0.0)
+            n = normal_constraint(fmz - f_el, weight, 0.0)
         else:
             f_dz = -mu * (1.0 + r / max(gap, dmin)) * zd
-            z, zd, n = kelvin_voigt_step(z, zd, fmz + f_dz - weight, m, kc, cc, wall + r, h)
+            z, zd, n = kelvin_voigt_step(z, zd, fmz - f_el + f_dz - weight, m, kc, cc, wall + r, h)
         # 5. friction, rolling resistance, regime; integrator
         x, xd, phi, phid, regime, ffr = mo_tangential_step(
             x, xd, phi, phid, regime, fmx + f_dx, t_d, n, m, inertia, r, ks, kd, b1n, b3n, kr0, gamma, h)
