@@ -79,8 +79,9 @@ class MagNavVectorEnv(VectorEnv):
             term = term & ~was
             trunc = trunc & ~was
         infos = self.core.batch_info(raw)
+        valid = ~was if was.any() else self._ones  # envs reset this step carry no step info
         for k in list(infos):
-            infos["_" + k] = self._ones
+            infos["_" + k] = valid
         done = term | trunc
         if done.any():
             m = self.core.episode_metrics()
