@@ -111,6 +111,16 @@ def main(argv: list[str] | None = None) -> int:
     rp.add_argument("--resume", action="store_true", help="continue an interrupted run (--out or the latest)")
     rp.add_argument("--out", default=None, help="results folder (default results/reproduce-<time>)")
     rp.add_argument("--trials", type=int, default=None, help="Monte Carlo trials per mode (default 500)")
+    t = sub.add_parser("train", help="train SB3 PPO or SAC on MagNav-v0 (configs/agents/<algo>.yaml)")
+    t.add_argument("--algo", required=True, choices=["ppo", "sac"])
+    t.add_argument("--timesteps", type=int, default=None, help="total env steps (default: the config's)")
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--out", default=None, help="run folder (default runs/train/<algo>-seed<seed>)")
+    t.add_argument("--config", default=None, help="rl_zoo3-format hyperparameter YAML")
+    t.add_argument("--n-envs", type=int, default=None)
+    t.add_argument("--checkpoint-every", type=int, default=50_000, help="env steps between checkpoints")
+    t.add_argument("--eval-every", type=int, default=50_000, help="env steps between evaluation episodes")
+    t.add_argument("--resume", action="store_true", help="continue from the last checkpoint in --out")
     args = ap.parse_args(argv)
     from magnav_gym.config import ConfigError
     from magnav_gym.params import ParameterError
@@ -133,6 +143,14 @@ def main(argv: list[str] | None = None) -> int:
             if args.trials is not None and args.trials < 2:
                 ap.error(f"--trials {args.trials}: need at least 2 for the statistics")
             reproduce(args.out, quick=args.quick, resume=args.resume, trials=args.trials)
+        elif args.cmd == "train":
+            from magnav_agents.train import train
+
+            if args.timesteps is not None and args.timesteps < 1:
+                ap.error(f"--timesteps {args.timesteps}: must be >= 1")
+            train(args.algo, timesteps=args.timesteps, seed=args.seed, out=args.out, config=args.config,
+                  resume=args.resume, n_envs=args.n_envs, checkpoint_every=args.checkpoint_every,
+                  eval_every=args.eval_every)
     except (ConfigError, ParameterError, ValueError, FileNotFoundError, FileExistsError) as exc:
         print(f"magnav: error: {exc}", file=sys.stderr)
         return 2

@@ -24,26 +24,32 @@ DISPLAY = {"Er": (1e3, "mm"), "ErMax": (1e3, "mm"), "In": (1.0, "N^2 s"), "NMax"
            "N_rms": (1e6, "uN"), "T_over": (1.0, "s"), "smoothness": (1.0, "-"), "T": (1.0, "s")}
 
 
+def shipped_policies() -> dict[str, Path]:
+    """Trained policies shipped in ``agents/policies/<name>/model.zip`` (installed as magnav_agents)."""
+    try:
+        import magnav_agents
+    except ImportError:
+        return {}
+    root = Path(magnav_agents.__file__).parent / "policies"
+    return {p.parent.name: p for p in sorted(root.glob("*/model.zip"))}
+
+
 def load_policy(name_or_path: str, config: EnvConfig):
-    """A scripted policy by name, or an SB3 model from a ``.zip`` path."""
+    """A scripted policy by name, a shipped policy by name, or an SB3 model from a ``.zip`` path (with
+    the ``vecnormalize.pkl`` saved beside it applied to the observations)."""
     if name_or_path in POLICIES:
         return make_policy(name_or_path, config)
-    path = Path(name_or_path)
+    shipped = shipped_policies()
+    path = shipped.get(name_or_path, Path(name_or_path))
     if path.suffix != ".zip":
-        raise ValueError(f"unknown policy {name_or_path!r}: use one of {sorted(POLICIES)} or the path of a "
-                         "Stable-Baselines3 .zip")
+        raise ValueError(f"unknown policy {name_or_path!r}: use one of {sorted(POLICIES) + sorted(shipped)} "
+                         "or the path of a Stable-Baselines3 .zip")
     if not path.is_file():
         raise FileNotFoundError(f"policy file {str(path)!r} not found; train one with `magnav train` or "
                                 f"use a scripted policy {sorted(POLICIES)}")
-    from stable_baselines3 import PPO, SAC
+    from magnav_agents.factory import load_agent
 
-    errors = []
-    for cls in (PPO, SAC):
-        try:
-            return cls.load(path, device="cpu")
-        except Exception as exc:  # noqa: BLE001 - try the next algorithm, report all if none fits
-            errors.append(f"{cls.__name__}: {exc}")
-    raise ValueError(f"{path} is not a PPO or SAC model: " + "; ".join(errors))
+    return load_agent(path)
 
 
 def summarize(metrics: dict[str, np.ndarray]) -> dict[str, dict[str, float]]:

@@ -1,0 +1,108 @@
+"""Learned-agent plumbing: short PPO/SAC runs, save/load/predict with normalisation, resume, rl_zoo3."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+from magnav_agents.factory import load_agent, make_vec_env  # noqa: E402
+from magnav_agents.train import load_hyperparams, train  # noqa: E402
+from magnav_gym.config import ConfigError  # noqa: E402
+
+SHORT = {"scenario.horizon": 1.0}
+PPO_YAML = """MagNav-v0:
+  n_envs: 2
+  n_timesteps: 256
+  policy: MlpPolicy
+  normalize: true
+  n_steps: 64
+  batch_size: 32
+  n_epochs: 1
+  policy_kwargs:
+    net_arch: [16, 16]
+"""
+SAC_YAML = """MagNav-v0:
+  n_envs: 2
+  n_timesteps: 300
+  policy: MlpPolicy
+  normalize: true
+  learning_starts: 100
+  batch_size: 32
+  buffer_size: 1000
+  policy_kwargs:
+    net_arch: [16, 16]
+"""
+
+
+@pytest.fixture()
+def confs(tmp_path):
+    (tmp_path / "ppo.yaml").write_text(PPO_YAML)
+    (tmp_path / "sac.yaml").write_text(SAC_YAML)
+    return tmp_path
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_short_training_save_load_predict(algo, confs, tmp_path):
+    out = train(algo, config=confs / f"{algo}.yaml", out=tmp_path / algo, env_overrides=SHORT,
+                checkpoint_every=128, eval_every=128, eval_episodes=2, progress=False, quiet=True)
+    for name in ("model.zip", "vecnormalize.pkl", "run.yaml", "train.json"):
+        assert (out / name).is_file()
+    rec = json.loads((out / "train.json").read_text())
+    assert rec["total_timesteps"] >= 256 and rec["env_steps_per_s"] > 0
+    assert list((out / "tb").rglob("events.out.tfevents*"))
+    pol = load_agent(out / "model.zip")
+    assert pol.obs_rms is not None  # the statistics came with the model
+    venv = make_vec_env(2, seed=3, overrides=SHORT, norm_path=out / "vecnormalize.pkl", training=False)
+    obs_norm = venv.reset()
+    raw = venv.get_original_obs()
+    a_direct, _ = pol.model.predict(obs_norm, deterministic=True)
+    a_policy, _ = pol.predict(raw, deterministic=True)
+    np.testing.assert_allclose(a_direct, a_policy, atol=1e-6)
+
+
+def test_resume_continues_from_last_checkpoint(confs, tmp_path):
+    out = tmp_path / "run"
+    train("ppo", config=confs / "ppo.yaml", out=out, timesteps=128, env_overrides=SHORT, checkpoint_every=128,
+          eval_every=0, progress=False, quiet=True)
+    first = sorted(p.name for p in (out / "checkpoints").glob("ckpt_*_steps.zip"))
+    assert first == ["ckpt_128_steps.zip"]
+    train("ppo", config=confs / "ppo.yaml", out=out, timesteps=384, env_overrides=SHORT, checkpoint_every=128,
+          eval_every=0, resume=True, progress=False, quiet=True)
+    rec = json.loads((out / "train.json").read_text())
+    assert rec["resumed"] and rec["total_timesteps"] == 384  # no steps lost or redone
+    assert (out / "checkpoints" / "ckpt_384_steps.zip").is_file()
+    assert (out / "checkpoints" / "ckpt_vecnormalize_384_steps.pkl").is_file()
+
+
+def test_training_errors(confs, tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(PPO_YAML.replace("n_epochs", "n_epoch"))
+    with pytest.raises(ConfigError, match="n_epoch"):
+        load_hyperparams("ppo", bad)
+    with pytest.raises(ValueError, match="unknown algorithm"):
+        load_hyperparams("dqn")
+    with pytest.raises(FileNotFoundError, match="no checkpoint"):
+        train("ppo", config=confs / "ppo.yaml", out=tmp_path / "none", resume=True, quiet=True, progress=False)
+    with pytest.raises(FileNotFoundError, match="not found"):
+        make_vec_env(1, norm_path=tmp_path / "missing.pkl")
+
+
+def test_shipped_hyperparameter_files_are_valid():
+    for algo in ("ppo", "sac"):
+        hp = load_hyperparams(algo)
+        assert hp["policy"] == "MlpPolicy" and hp["n_timesteps"] > 0
+
+
+def test_rl_zoo3_entry_point_trains_magnav(tmp_path, confs):
+    pytest.importorskip("rl_zoo3")
+    res = subprocess.run(
+        [sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", "MagNav-v0", "--gym-packages",
+         "magnav_gym", "--conf-file", str(confs / "ppo.yaml"), "-n", "128", "--seed", "0", "-f",
+         str(tmp_path / "logs"), "--env-kwargs", "overrides:{'scenario.horizon':1.0}"],
+        capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert list((tmp_path / "logs" / "ppo").glob("MagNav-v0_*/MagNav-v0.zip"))
