@@ -106,3 +106,12 @@ def test_rl_zoo3_entry_point_trains_magnav(tmp_path, confs):
         capture_output=True, text=True, timeout=600, cwd=tmp_path)
     assert res.returncode == 0, res.stderr[-3000:]
     assert list((tmp_path / "logs" / "ppo").glob("MagNav-v0_*/MagNav-v0.zip"))
+
+
+def test_shipped_ppo_policy_evaluates_by_name(tmp_path):
+    from magnav_gym.experiments.evaluate import evaluate, shipped_policies
+
+    assert "ppo" in shipped_policies()
+    res = evaluate("ppo", episodes=2, seed=7, out=str(tmp_path / "ev"), overrides={"scenario.horizon": 1.0},
+                   progress=False, quiet=True)
+    assert res["summary"]["NMax"]["n"] == 2 and res["terminated"] == 0
