@@ -121,6 +121,11 @@ def main(argv: list[str] | None = None) -> int:
     t.add_argument("--checkpoint-every", type=int, default=50_000, help="env steps between checkpoints")
     t.add_argument("--eval-every", type=int, default=50_000, help="env steps between evaluation episodes")
     t.add_argument("--resume", action="store_true", help="continue from the last checkpoint in --out")
+    c = sub.add_parser("compare", help="learned vs scripted controllers on the same seeds (+ robustness)")
+    c.add_argument("--policies", default="mode1,mode2,mode3,ppo", help="comma-separated names or .zip paths")
+    c.add_argument("--trials", type=int, default=500)
+    c.add_argument("--seed", type=int, default=7)
+    c.add_argument("--out", default=None, help="output folder (default results/compare)")
     args = ap.parse_args(argv)
     from magnav_gym.config import ConfigError
     from magnav_gym.params import ParameterError
@@ -151,6 +156,12 @@ def main(argv: list[str] | None = None) -> int:
             train(args.algo, timesteps=args.timesteps, seed=args.seed, out=args.out, config=args.config,
                   resume=args.resume, n_envs=args.n_envs, checkpoint_every=args.checkpoint_every,
                   eval_every=args.eval_every)
+        elif args.cmd == "compare":
+            from magnav_gym.experiments.compare import compare
+
+            if args.trials < 2:
+                ap.error(f"--trials {args.trials}: need at least 2 for the statistics")
+            compare(tuple(p for p in args.policies.split(",") if p), args.trials, args.seed, args.out)
     except (ConfigError, ParameterError, ValueError, FileNotFoundError, FileExistsError) as exc:
         print(f"magnav: error: {exc}", file=sys.stderr)
         return 2

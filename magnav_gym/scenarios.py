@@ -128,7 +128,7 @@ class Perturbation:
     param: a dotted ``PlantParams`` float field (e.g. ``fluid.drag_coefficient``) or ``drive.coupling``.
     mode: ``scale`` v0 (1 + sigma xi); ``offset`` v0 + sigma xi; ``absolute`` loc + sigma xi (loc given).
     distribution: ``normal`` (xi ~ N(0, 1)) or ``uniform`` (xi ~ U(-1, 1)).
-    The result is clipped to ``minimum`` (parameters must stay physical).
+    The result is clipped to [``minimum``, ``maximum``] (parameters must stay physical).
     """
 
     param: str = _f("fluid.drag_coefficient", "-")
@@ -137,6 +137,7 @@ class Perturbation:
     sigma: float = _f(0.1, "same as the mode", "paper T1 gives no value; 0.1 reconstructed (C21)")
     loc: float = _f(0.0, "parameter unit", "centre for mode 'absolute'")
     minimum: float = _f(1e-12, "parameter unit", "lower clip")
+    maximum: float = _f(math.inf, "parameter unit", "upper clip (e.g. k_frD <= k_frS)")
 
     def validate(self, base: PlantParams) -> None:
         if self.mode not in ("scale", "offset", "absolute"):
@@ -158,7 +159,7 @@ class Perturbation:
             v = v0 + self.sigma * xi
         else:
             v = self.loc + self.sigma * xi
-        return max(v, self.minimum)
+        return min(max(v, self.minimum), self.maximum)
 
 
 def base_value(base: PlantParams, dotted: str) -> float:

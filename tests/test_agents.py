@@ -115,3 +115,23 @@ def test_shipped_ppo_policy_evaluates_by_name(tmp_path):
     res = evaluate("ppo", episodes=2, seed=7, out=str(tmp_path / "ev"), overrides={"scenario.horizon": 1.0},
                    progress=False, quiet=True)
     assert res["summary"]["NMax"]["n"] == 2 and res["terminated"] == 0
+
+
+def test_compare_writes_tables_and_boxplots(tmp_path):
+    from magnav_gym.experiments.compare import compare
+
+    out = compare(("mode1", "mode3", "ppo"), trials=3, seed=7, out=str(tmp_path / "cmp"), progress=False,
+                  quiet=True)
+    text = (out / "compare.md").read_text()
+    for part in ("Table 4 setting", "monte carlo", "robustness", "Kruskal-Wallis", "mode3 vs ppo", "paper mode1"):
+        assert part in text
+    assert (out / "monte_carlo_boxplots.png").stat().st_size > 1000
+    assert (out / "robustness.npz").is_file() and (out / "run.yaml").is_file()
+
+
+def test_learned_policy_refuses_a_mismatched_action_mapping(tmp_path):
+    from magnav_gym.config import make_config
+    from magnav_gym.experiments.evaluate import load_policy, shipped_policies
+
+    with pytest.raises(ValueError, match="trained with action"):
+        load_policy(str(shipped_policies()["ppo"]), make_config(overrides={"action.mode": "incremental"}))

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..config import EnvConfig, atomic_write_text, make_config, write_run_record
+from ..config import EnvConfig, atomic_write_text, make_config, to_dict, write_run_record
 from ..controllers import POLICIES, make_policy
 from ..metrics import KEYS, UNITS
 from .rollout import rollout, trial_seeds
@@ -49,7 +49,24 @@ def load_policy(name_or_path: str, config: EnvConfig):
                                 f"use a scripted policy {sorted(POLICIES)}")
     from magnav_agents.factory import load_agent
 
+    _check_trained_config(path, config)
     return load_agent(path)
+
+
+def _check_trained_config(path: Path, config: EnvConfig) -> None:
+    """A learned policy only makes sense with the action mapping and observation layout it was trained on
+    (its ``run.yaml``, when present, says which)."""
+    import yaml
+
+    rec = path.parent / "run.yaml"
+    if not rec.is_file():
+        return
+    trained = (yaml.safe_load(rec.read_text()) or {}).get("config", {})
+    for part in ("action", "observation"):
+        want, have = trained.get(part), to_dict(getattr(config, part))
+        if want is not None and want != have:
+            raise ValueError(f"{path} was trained with {part} = {want}, but the evaluation env has {part} = "
+                             f"{have}: evaluate it with a --config that matches {rec}")
 
 
 def summarize(metrics: dict[str, np.ndarray]) -> dict[str, dict[str, float]]:
