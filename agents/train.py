@@ -98,7 +98,7 @@ def _metrics_callback(eval_every: int, n_episodes: int, seed: int, env_overrides
             rms = getattr(env, "obs_rms", None)
             pol = NormalizedPolicy(self.model, rms, getattr(env, "clip_obs", 10.0))
             r = rollout(pol, self._cfg, self._seeds)
-            out = {k: float(np.nanmean(r.metrics[k])) for k in ("Er", "ErMax", "In", "NMax", "N_rms", "T")}
+            out = {k: float(np.nanmean(r.metrics[k])) for k in ("Er", "ErMax", "In", "NMax", "N_rms", "T_over", "T")}
             for k, v in out.items():
                 self.logger.record(f"eval/{k}", v)
             self.logger.record("eval/terminated_fraction", float(np.mean(r.terminated)))
