@@ -211,3 +211,19 @@ def test_render_rgb_array():
     env.step(np.zeros(2, np.float32))
     frame = env.render()
     assert frame.ndim == 3 and frame.shape[2] == 3 and frame.dtype == np.uint8
+
+
+def test_record_video_wrapper_writes_a_file(tmp_path):
+    pytest.importorskip("moviepy")
+    from gymnasium.wrappers import RecordVideo
+
+    env = RecordVideo(gym.make("MagNav-v0", render_mode="rgb_array", overrides={"scenario.horizon": 0.5}),
+                      str(tmp_path / "videos"), episode_trigger=lambda k: True, disable_logger=True)
+    env.reset(seed=0)
+    done = False
+    while not done:
+        _, _, term, trunc, _ = env.step(np.array([0.1, 0.3], np.float32))
+        done = term or trunc
+    env.close()
+    videos = list((tmp_path / "videos").glob("*.mp4"))
+    assert videos and videos[0].stat().st_size > 1000
