@@ -59,7 +59,7 @@ def load_hyperparams(algo: str, path: str | Path | None = None, env_id: str = EN
     return hp
 
 
-def _metrics_callback(eval_every: int, n_episodes: int, seed: int, env_overrides: dict | None):
+def _metrics_callback(eval_every: int, n_episodes: int, seed: int, env_cfg):
     from stable_baselines3.common.callbacks import BaseCallback
 
     from magnav_gym.experiments.rollout import rollout, trial_seeds
@@ -73,7 +73,7 @@ def _metrics_callback(eval_every: int, n_episodes: int, seed: int, env_overrides
             self._sums: dict[str, float] = {}
             self._n = 0
             self._next_eval = eval_every
-            self._cfg = make_config(overrides=env_overrides)
+            self._cfg = env_cfg
             self._seeds = trial_seeds(seed, n_episodes)
 
         def _on_step(self) -> bool:
@@ -117,13 +117,19 @@ def latest_checkpoint(folder: Path) -> Path | None:
 
 
 def train(algo: str, *, timesteps: int | None = None, seed: int = 0, out: str | Path | None = None,
-          config: str | Path | None = None, env_overrides: dict | None = None, resume: bool = False,
+          config: str | Path | None = None, env_config: str | Path | None = None,
+          env_overrides: dict | None = None, resume: bool = False,
           n_envs: int | None = None, checkpoint_every: int = 50_000, eval_every: int = 50_000,
           eval_episodes: int = 16, progress: bool = True, quiet: bool = False) -> Path:
-    """Train and save ``model.zip`` + ``vecnormalize.pkl`` + ``run.yaml`` + ``train.json`` into ``out``."""
+    """Train and save ``model.zip`` + ``vecnormalize.pkl`` + ``run.yaml`` + ``train.json`` into ``out``.
+
+    ``config``: hyperparameters (rl_zoo3 YAML); ``env_config``: the env (an env YAML, as for ``gym.make``),
+    with ``env_overrides`` (dotted keys) on top. The resolved env config is written to ``run.yaml``.
+    """
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
 
     hp = load_hyperparams(algo, config)
+    env_cfg = make_config(env_config, overrides=env_overrides)
     n_envs = int(n_envs or hp.pop("n_envs", 1))
     hp.pop("n_envs", None)
     total = int(timesteps or hp.pop("n_timesteps", 100_000))
@@ -144,19 +150,18 @@ def train(algo: str, *, timesteps: int | None = None, seed: int = 0, out: str | 
         from .factory import vecnormalize_path
 
         norm = vecnormalize_path(ck)
-        env = make_vec_env(n_envs, seed=seed + 1_000_003, overrides=env_overrides, norm_path=norm) if norm \
-            else make_vec_env(n_envs, seed=seed + 1_000_003, overrides=env_overrides, normalize=False)
+        env = make_vec_env(n_envs, seed=seed + 1_000_003, config=env_cfg, norm_path=norm) if norm \
+            else make_vec_env(n_envs, seed=seed + 1_000_003, config=env_cfg, normalize=False)
         model = cls.load(ck, env=env, device="cpu")
     else:
-        env = make_vec_env(n_envs, seed=seed, overrides=env_overrides, normalize=normalize,
-                           gamma=hp.get("gamma", 0.99))
+        env = make_vec_env(n_envs, seed=seed, config=env_cfg, normalize=normalize, gamma=hp.get("gamma", 0.99))
         model = cls(policy, env, seed=seed, tensorboard_log=str(outdir / "tb"), device="cpu", verbose=0, **hp)
     done = int(model.num_timesteps)
     remaining = max(total - done, 0)
     callbacks = CallbackList([
         CheckpointCallback(save_freq=max(checkpoint_every // n_envs, 1), save_path=str(ckdir), name_prefix="ckpt",
                            save_vecnormalize=bool(normalize or resume)),
-        _metrics_callback(eval_every, eval_episodes, 12345, env_overrides),
+        _metrics_callback(eval_every, eval_episodes, 12345, env_cfg),
     ])
     t0 = time.perf_counter()
     if remaining:
@@ -171,7 +176,7 @@ def train(algo: str, *, timesteps: int | None = None, seed: int = 0, out: str | 
               "wall_seconds_this_run": wall, "env_steps_per_s": steps / wall if wall > 0 else None,
               "hyperparameters": {"policy": policy, "normalize": normalize, **hp}, "resumed": resume}
     atomic_write_text(outdir / "train.json", json.dumps(record, indent=2, default=str))
-    write_run_record(outdir, make_config(overrides=env_overrides), {"seed": seed}, {"train": record})
+    write_run_record(outdir, env_cfg, {"seed": seed}, {"train": record})
     if not quiet:
         print(f"{algo.upper()}: {model.num_timesteps} steps ({steps} this run, {wall:.0f} s, "
               f"{record['env_steps_per_s'] or 0:.0f} env-steps/s); wrote {outdir}/model.zip")

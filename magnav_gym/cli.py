@@ -117,6 +117,7 @@ def main(argv: list[str] | None = None) -> int:
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--out", default=None, help="run folder (default runs/train/<algo>-seed<seed>)")
     t.add_argument("--config", default=None, help="rl_zoo3-format hyperparameter YAML")
+    t.add_argument("--env-config", default=None, help="env YAML (as for gym.make(config=...))")
     t.add_argument("--n-envs", type=int, default=None)
     t.add_argument("--checkpoint-every", type=int, default=50_000, help="env steps between checkpoints")
     t.add_argument("--eval-every", type=int, default=50_000, help="env steps between evaluation episodes")
@@ -126,6 +127,7 @@ def main(argv: list[str] | None = None) -> int:
     c.add_argument("--trials", type=int, default=500)
     c.add_argument("--seed", type=int, default=7)
     c.add_argument("--out", default=None, help="output folder (default results/compare)")
+    c.add_argument("--config", default=None, help="base env YAML (default: the shipped policy's env)")
     args = ap.parse_args(argv)
     from magnav_gym.config import ConfigError
     from magnav_gym.params import ParameterError
@@ -154,6 +156,7 @@ def main(argv: list[str] | None = None) -> int:
             if args.timesteps is not None and args.timesteps < 1:
                 ap.error(f"--timesteps {args.timesteps}: must be >= 1")
             train(args.algo, timesteps=args.timesteps, seed=args.seed, out=args.out, config=args.config,
+                  env_config=args.env_config,
                   resume=args.resume, n_envs=args.n_envs, checkpoint_every=args.checkpoint_every,
                   eval_every=args.eval_every)
         elif args.cmd == "compare":
@@ -161,7 +164,8 @@ def main(argv: list[str] | None = None) -> int:
 
             if args.trials < 2:
                 ap.error(f"--trials {args.trials}: need at least 2 for the statistics")
-            compare(tuple(p for p in args.policies.split(",") if p), args.trials, args.seed, args.out)
+            compare(tuple(p for p in args.policies.split(",") if p), args.trials, args.seed, args.out,
+                    config=args.config)
     except (ConfigError, ParameterError, ValueError, FileNotFoundError, FileExistsError) as exc:
         print(f"magnav: error: {exc}", file=sys.stderr)
         return 2

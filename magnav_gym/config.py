@@ -209,6 +209,12 @@ def make_config(config: EnvConfig | Mapping | str | os.PathLike | None = None, *
         return config
     if isinstance(config, EnvConfig):
         raw: dict = to_dict(config)
+        # a named preset replaces the resolved part of an EnvConfig (in a YAML or mapping, the part's keys
+        # are overrides on the preset instead)
+        if scenario_name is not None:
+            raw.pop("scenario", None)
+        if profile_name is not None:
+            raw.pop("plant", None)
     elif config is None:
         raw = {}
     elif isinstance(config, Mapping):

@@ -134,4 +134,4 @@ def test_learned_policy_refuses_a_mismatched_action_mapping(tmp_path):
     from magnav_gym.experiments.evaluate import load_policy, shipped_policies
 
     with pytest.raises(ValueError, match="trained with action"):
-        load_policy(str(shipped_policies()["ppo"]), make_config(overrides={"action.mode": "incremental"}))
+        load_policy(str(shipped_policies()["ppo-baseline"]), make_config(overrides={"action.mode": "incremental"}))

@@ -82,3 +82,11 @@ def test_resolved_config_roundtrip(tmp_path):
 
 def test_profile_r_differs_from_p_and_is_valid():
     assert profile("R").force_constant == pytest.approx(100 * PlantParams().force_constant)
+
+
+def test_preset_names_replace_the_parts_of_a_resolved_config():
+    base = make_config(overrides={"action.mode": "incremental"})
+    sim = make_config(base, scenario_name="sim")
+    assert sim.scenario.amplitude == -0.03 and sim.action.mode == "incremental"
+    r = make_config(base, profile_name="R")
+    assert r.plant.magnet.magnetization == 6e5

@@ -22,7 +22,7 @@ import math
 import numpy as np
 
 from ..config import EnvConfig, make_config
-from ..envs.spaces import ObservationLayout, action_for_setpoints
+from ..envs.spaces import ObservationLayout, action_for_setpoints, apply_actions
 from ..params import force_scale
 from ..physics.forces import force_table
 from .estimator import WINDOW, SavitzkyGolay, magnetic_force_estimate
@@ -97,8 +97,11 @@ class ScriptedPolicy:
         sp[:, 1] = np.clip(sp[:, 1], m["theta_m"] - W_MAX * self.period, m["theta_m"] + W_MAX * self.period)
         prev = st[:, [_SP_X, _SP_TH]]
         act = action_for_setpoints(sp, prev, self.config.action).astype(np.float32)
-        st[:, _SP_X] = sp[:, 0]
-        st[:, _SP_TH] = sp[:, 1]
+        # remember the setpoints the env will really apply (in incremental mode a clipped action moves
+        # them less than asked), with the env's own mapping
+        apply_actions(act, prev, self.config.action)
+        st[:, _SP_X] = prev[:, 0]
+        st[:, _SP_TH] = prev[:, 1]
         return (act[0] if single else act), st
 
     def _setpoints(self, m, x_hat, v_hat, st) -> np.ndarray:

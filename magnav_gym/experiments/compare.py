@@ -21,7 +21,7 @@ import numpy as np
 
 from ..config import atomic_write_text, make_config, write_run_record
 from . import stats as S
-from .evaluate import load_policy, summarize, summary_markdown
+from .evaluate import load_policy, policy_env_config, summarize, summary_markdown
 from .reproduce import METRICS4, PAPER_TABLE4, UNIT, _fmt
 from .rollout import rollout, trial_seeds
 
@@ -31,22 +31,29 @@ WIDE = (
     {"param": "drive.coupling", "sigma": 0.3},
     {"param": "contact.rolling_k0", "sigma": 0.3},
 )
-SETTINGS = {
+SETTINGS = {  # dotted overrides on top of the base env config
     "monte_carlo": {},
-    "robustness": {"randomization": {"perturbations": list(WIDE)},
-                   "plant": {"sensor": {"position_noise": 1e-4, "latency_frames": 1}}},
+    "robustness": {"randomization.perturbations": list(WIDE), "plant.sensor.position_noise": 1e-4,
+                   "plant.sensor.latency_frames": 1},
 }
 
 
 def compare(policies=("mode1", "mode2", "mode3", "ppo"), trials: int = 500, seed: int = 7,
-            out: str | None = None, progress: bool = True, quiet: bool = False) -> Path:
+            out: str | None = None, progress: bool = True, quiet: bool = False, config=None) -> Path:
+    """``config``: the base env for every policy (scripted policies adapt to its action mapping; learned
+    ones need the one they were trained in). Default: the env of the first shipped learned policy listed,
+    else MagNav-v0's default."""
     outdir = Path(out) if out else Path("results") / "compare"
     outdir.mkdir(parents=True, exist_ok=True)
     seeds = trial_seeds(seed, trials)
-    md = [f"# magnav compare: {', '.join(policies)} ({trials} trials per setting, seed {seed})", ""]
+    if config is None:
+        config = next((c for c in map(policy_env_config, policies) if c is not None), None)
+    base = make_config(config)
+    md = [f"# magnav compare: {', '.join(policies)} ({trials} trials per setting, seed {seed})", "",
+          f"Base env: {config or 'MagNav-v0 default'}.", ""]
     report: dict = {"policies": list(policies), "trials": trials, "seed": seed}
 
-    cfg4 = make_config(scenario_name="sim", overrides={"randomization.enabled": False})
+    cfg4 = make_config(base, scenario_name="sim", overrides={"randomization.enabled": False})
     t4 = {}
     for name in policies:
         r = rollout(load_policy(name, cfg4), cfg4, seeds[:1], progress=progress, desc=f"table4 {name}")
@@ -66,7 +73,7 @@ def compare(policies=("mode1", "mode2", "mode3", "ppo"), trials: int = 500, seed
     import matplotlib.pyplot as plt
 
     for setting, raw in SETTINGS.items():
-        cfg = make_config(raw)
+        cfg = make_config(base, overrides=raw)
         metrics = {}
         for name in policies:
             r = rollout(load_policy(name, cfg), cfg, seeds, progress=progress, desc=f"{setting} {name}")
@@ -91,7 +98,7 @@ def compare(policies=("mode1", "mode2", "mode3", "ppo"), trials: int = 500, seed
         (outdir / f".{setting}.tmp.npz").replace(outdir / f"{setting}.npz")
     atomic_write_text(outdir / "compare.md", "\n".join(md) + "\n")
     atomic_write_text(outdir / "compare.json", json.dumps(report, indent=2, default=float))
-    write_run_record(outdir, make_config(), {"seed": seed, "trial_seeds": seeds}, {"settings": SETTINGS})
+    write_run_record(outdir, base, {"seed": seed, "trial_seeds": seeds}, {"settings": SETTINGS})
     if not quiet:
         print("\n".join(md))
         print(f"wrote {outdir}/compare.md, compare.json, *_boxplots.png")

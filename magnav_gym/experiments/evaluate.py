@@ -34,6 +34,14 @@ def shipped_policies() -> dict[str, Path]:
     return {p.parent.name: p for p in sorted(root.glob("*/model.zip"))}
 
 
+def policy_env_config(name_or_path: str) -> Path | None:
+    """The env a shipped policy was trained in (``env.yaml`` beside its model), if it has one."""
+    p = shipped_policies().get(name_or_path)
+    if p is not None and (p.parent / "env.yaml").is_file():
+        return p.parent / "env.yaml"
+    return None
+
+
 def load_policy(name_or_path: str, config: EnvConfig):
     """A scripted policy by name, a shipped policy by name, or an SB3 model from a ``.zip`` path (with
     the ``vecnormalize.pkl`` saved beside it applied to the observations)."""
@@ -124,7 +132,11 @@ def evaluate(policy: str, scenario: str = "mc", episodes: int = 100, seed: int =
              config=None, overrides: dict | None = None, progress: bool = True, quiet: bool = False) -> dict:
     if episodes < 1:
         raise ValueError(f"episodes = {episodes}: need at least 1")
-    cfg = make_config(config, scenario_name=scenario if config is None else None, overrides=overrides)
+    if config is None:  # a shipped learned policy brings the env it was trained in
+        config = policy_env_config(policy)
+        cfg = make_config(config, scenario_name=scenario, overrides=overrides)
+    else:
+        cfg = make_config(config, overrides=overrides)
     pol = load_policy(policy, cfg)
     seeds = trial_seeds(seed, episodes)
     r = rollout(pol, cfg, seeds, progress=progress, desc=policy)

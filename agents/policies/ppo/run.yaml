@@ -105,26 +105,30 @@ config:
       sigma: 0.1
       loc: 0.0
       minimum: 1.0e-12
+      maximum: .inf
     - param: contact.dynamic_friction
       mode: scale
       distribution: normal
       sigma: 0.1
       loc: 0.0
       minimum: 1.0e-12
+      maximum: .inf
     - param: drive.coupling
       mode: scale
       distribution: normal
       sigma: 0.1
       loc: 0.0
       minimum: 1.0e-12
+      maximum: .inf
     - param: contact.rolling_k0
       mode: scale
       distribution: normal
       sigma: 0.1
       loc: 0.0
       minimum: 1.0e-12
+      maximum: .inf
   action:
-    mode: absolute
+    mode: incremental
     x_range: 0.06
     theta_range: 1.5707963267948966
     x_step: 0.004
@@ -136,13 +140,13 @@ config:
   reward:
     tracking_weight: 1.0
     error_scale: 0.001
-    normal_weight: 0.5
+    normal_weight: 5.0
     normal_scale: 1.0e-06
     action_rate_weight: 0.1
     normal_limit: 3.0e-06
   termination:
     lost_distance: 0.02
-    initial_theta: 0.0
+    initial_theta: 1.4
 versions:
   python: 3.11.7
   platform: Linux-6.18.44-fc-v1478-x86_64-with-glibc2.36
@@ -164,15 +168,17 @@ argv:
 - '1000000'
 - --seed
 - '0'
+- --env-config
+- configs/env/lowload_incremental.yaml
 - --out
-- runs/train/ppo-seed0
+- runs/train/ppo-lowload
 train:
   algo: ppo
   seed: 0
   total_timesteps: 1003520
   n_envs: 8
-  wall_seconds_this_run: 285.81334438899967
-  env_steps_per_s: 3511.102681875421
+  wall_seconds_this_run: 544.3428373679999
+  env_steps_per_s: 1843.5440518556434
   hyperparameters:
     policy: MlpPolicy
     normalize: true
