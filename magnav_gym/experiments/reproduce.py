@@ -270,6 +270,31 @@ def _figures(run: _Run, t4: dict, mc: dict, pareto: dict, shear: dict, front: np
     return made
 
 
+FEATURED = ("ppo", "sac")  # shipped policies shown beside the paper's controllers
+
+
+def _learned_stage(run: _Run, trials: int, progress: bool) -> str:
+    """The Monte Carlo table of ``magnav compare`` for the featured shipped policies ('' if none or no SB3)."""
+    from .evaluate import shipped_policies
+
+    names = [n for n in FEATURED if n in shipped_policies()]
+    if not names:
+        return ""
+    try:
+        import stable_baselines3  # noqa: F401
+    except ImportError:
+        return "(skipped: the learned controllers need the `rl` extra)"
+    from .compare import compare
+
+    folder = run.path / "compare"
+    if not (folder / "compare.json").is_file():
+        compare(MODES + tuple(names), trials=trials, seed=7, out=str(folder), progress=progress, quiet=True)
+    data = json.loads((folder / "compare.json").read_text())
+    from .evaluate import summary_markdown
+
+    return summary_markdown(data["monte_carlo"]["summary"])
+
+
 # ----------------------------------------------------------------------------------------- driver
 def latest_run(root: Path = Path("results")) -> Path | None:
     runs = sorted(root.glob("reproduce-*"))
@@ -345,6 +370,10 @@ def reproduce(out: str | None = None, quick: bool = False, resume: bool = False,
            f"NMax = {pareto['NMax'][best] * 1e6:.3f} uN.",
            "The paper: the Pareto set concentrates at the lowest N*, and along it a stronger inner loop lowers "
            "Er at a modest NMax increase.", ""]
+    learned = _learned_stage(run, trials, progress)
+    if learned:
+        md += ["## The shipped learned controllers against the paper's (same seeds; `magnav compare`)", "",
+               learned, ""]
     run.text("report.md", "\n".join(md) + "\n")
     summary = {"checks": [{"claim": c, "holds": ok, "measured": v} for c, ok, v in checks],
                "table4": t4m, "table5": {"mean": mean, "sd": sd}, "table2": tests,
@@ -358,4 +387,7 @@ def reproduce(out: str | None = None, quick: bool = False, resume: bool = False,
         print(head)
         for c, ok, v in checks:
             print(f"  [{'ok' if ok else 'MISSED'}] {c}: {v}")
+        if learned:
+            print(f"\nShipped learned controllers vs the paper's, Monte Carlo protocol, n = {trials}, same seeds"
+                  f" (details: {path}/compare/compare.md):\n" + learned)
     return path
