@@ -59,7 +59,6 @@ class ScriptedPolicy:
         self.weight = p.weight
         self.fs = force_scale(p)
         self.initial_theta = 0.0
-        self.observation_space = None  # duck-typing for SB3 helpers
         ix = self.layout.index
         self._i = {k: ix[k] for k in ("x_cam", "x_m", "theta_m", "x_ref", "x_ref_dot")}
 
