@@ -173,3 +173,16 @@ def test_end_stops(model, side):
     xs = np.array(xs)
     assert np.all(side * xs <= side * lim)
     assert xs[-1] == lim
+
+
+@pytest.mark.parametrize("overrides", [{}, {"drive.model": "lag"}, {"contact.model": "kelvin_voigt"}])
+def test_no_subnormal_state_after_settling(overrides):
+    """Values decaying toward zero (drive currents and speeds, a carriage settling on x_m = 0, z' on the
+    wall) are flushed before they turn subnormal (several times slower arithmetic): after a move and 60 s
+    at rest on a zero setpoint every state entry is 0 or a normal float."""
+    p = replace(P, **overrides)
+    s = pl.initial_state(p, 1, x0=0.0, x_m0=0.01, theta0=0.3)
+    for _ in range(round(60.0 / p.control_period)):
+        s, _ = pl.plant_step(s, np.array([0.0, 0.0]), p)
+        tiny = (s != 0.0) & (np.abs(s) < np.finfo(float).tiny)
+        assert not tiny.any(), [pl.STATE_FIELDS[j] for j in np.flatnonzero(tiny[0])]

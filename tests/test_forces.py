@@ -317,3 +317,26 @@ def test_drag_and_viscous_torque_in_plant():
     assert s2[0, pl.S_REG] == ROLL
     assert s2[0, pl.S_XD] == pytest.approx(expected, rel=1e-6)
     assert s2[0, pl.S_XD] == pytest.approx(0.01 * math.exp(-lam * p.control_period), rel=0.02)
+
+
+def test_kernel_cached_cell_equals_lookup():
+    """The plant keeps the table's bilinear patch across substeps (reloading it on leaving the cell): the
+    force it applies equals ``ForceTable.lookup`` at the end-of-frame pose, frame after frame, while the MO
+    and the tilting magnet cross many cells (and the far-field edge)."""
+    from magnav_gym.physics import plant as pl
+
+    tab = force_table(P)
+    s = pl.initial_state(P, 1, x0=0.0)
+    for k in range(60):
+        cmd = np.array([0.02 * math.sin(0.3 * k), 0.8 * math.sin(0.2 * k)])
+        s, d = pl.plant_step(s, cmd, P)
+        # the last substep's force acts at the MO position before its update x += h x' (semi-implicit)
+        dx, th = s[0, pl.S_X] - P.substep * s[0, pl.S_XD] - s[0, pl.S_XM], s[0, pl.S_TH]
+        g = tab.lookup(dx, th) * P.force_constant
+        np.testing.assert_allclose([d[0, pl.D_FMX], d[0, pl.D_FMZ]], g, rtol=1e-9, atol=1e-12 * FULL_SCALE)
+    # beyond the table: the same far field in the kernel and in lookup()
+    s = pl.initial_state(P, 1, x0=-0.015, x_m0=0.055)
+    s, d = pl.plant_step(s, np.array([0.055, 0.3]), P)
+    dx = s[0, pl.S_X] - s[0, pl.S_XM]
+    assert dx < -0.06
+    np.testing.assert_allclose(d[0, pl.D_FMX], tab.lookup(dx, s[0, pl.S_TH])[0] * P.force_constant, rtol=1e-9)

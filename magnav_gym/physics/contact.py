@@ -66,6 +66,8 @@ def kelvin_voigt_step(z, zd, f_ext, m, k_c, c_c, wall_top, h):
     if p_new <= 0.0 or n <= 0.0:
         zd_new = zd + h * f_ext / m
         n = 0.0
+    if abs(zd_new) < 1e-280:  # at rest z' decays ~100x per substep: flush it before it turns subnormal
+        zd_new = 0.0
     return z + h * zd_new, zd_new, n
 
 
@@ -75,7 +77,7 @@ def kinetic_friction(v, n, k_d, b1n, b3n):
     return n * (k_d - b1n * v + b3n * v * v * v)
 
 
-@nb.njit(cache=True, fastmath=_FM)
+@nb.njit(cache=True, fastmath=_FM, inline="always")
 def mo_tangential_step(x, xd, phi, phid, regime, f_a, t_a, n, m, inertia, r, k_s, k_d, b1n, b3n,
                        k_r0, gamma, h):
     """Advance (x, x', phi, phi', regime) by one semi-implicit Euler step of length h.

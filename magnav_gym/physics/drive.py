@@ -46,11 +46,6 @@ def dc_motor_advance(q, qd, i, u, h, c):
     """One substep with precomputed coefficients ``c`` (see ``dc_motor_step``). Returns (q, q', i)."""
     i_new = (i + c[0] * (u - c[2] * qd)) * c[1]
     qd_new = (qd + c[3] * c[5] * i_new) * c[4]
-    # flush values decaying toward zero before they turn subnormal (several times slower arithmetic)
-    if abs(i_new) < 1e-200:
-        i_new = 0.0
-    if abs(qd_new) < 1e-200:
-        qd_new = 0.0
     return q + h * qd_new, qd_new, i_new
 
 
@@ -68,8 +63,6 @@ def dc_motor_step(q, qd, i, u, h, inductance, resistance, k_e, k_m, eta, inertia
 def lag_step(q, q_ref, h, tau):
     """Exact first-order lag over h. Returns (q, q', 0)."""
     err = (q - q_ref) * math.exp(-h / tau)
-    if abs(err) < 1e-200:
-        err = 0.0
     q_new = q_ref + err
     return q_new, (q_new - q) / h, 0.0
 

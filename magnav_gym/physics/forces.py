@@ -198,27 +198,68 @@ def dipole_half_grad_h2(dx, dy, dz, theta, volume):
     return gx, gz
 
 
-@nb.njit(cache=True, fastmath=_FM)
-def table_lookup(data, meta, dx, theta):
-    """Bilinear (G_x, G_z) at (dx, theta); the point-dipole far field beyond the tabulated dx range
-    (kept cheap on purpose: inlining the full closed form here doubles the cost of every lookup)."""
-    u = (dx - meta[0]) * meta[1]
-    if not (u >= 0.0 and u < meta[2] - 1.0):
-        return dipole_half_grad_h2(dx, -meta[7], meta[6], theta, 8.0 * meta[8] * meta[9] * meta[10])
+@nb.njit(cache=True, fastmath=_FM, inline="always")
+def table_coords(meta, dx, theta):
+    """Grid coordinates (u, v) of (dx, theta) in cells (theta wrapped into the table's period)."""
+    return (dx - meta[0]) * meta[1], (wrap_half_pi(theta) - meta[3]) * meta[4]
+
+
+@nb.njit(cache=True, fastmath=_FM, inline="always")
+def table_in_range(meta, u):
+    """Whether grid coordinate u lies inside the tabulated dx range (else: the far-field fallback)."""
+    return u >= 0.0 and u < meta[2] - 1.0
+
+
+# a cell no grid coordinate lies in: the initial value of a kernel's cached cell
+NO_CELL = (-2.0, -2.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+@nb.njit(cache=True, fastmath=_FM, inline="always")
+def table_cell(data, meta, u, v):
+    """The bilinear patch of the cell holding (u, v) (u in range): (u0, v0, then G00, dG/du, dG/dv and
+    d2G/dudv of G_x, then of G_z). The MO moves ~0.1 um per substep and a cell spans 0.1 mm x 0.5 deg, so
+    the kernel keeps the patch across substeps and reloads it only on leaving the cell."""
     i = int(u)
-    fu = u - i
-    v = (wrap_half_pi(theta) - meta[3]) * meta[4]
     j = min(int(v), int(meta[5]) - 2)
-    fv = v - j
-    d00 = data[j, i]
-    d01 = data[j, i + 1]
-    d10 = data[j + 1, i]
-    d11 = data[j + 1, i + 1]
-    ax = d00[0] + fu * (d01[0] - d00[0])
-    bx = d10[0] + fu * (d11[0] - d10[0])
-    az = d00[1] + fu * (d01[1] - d00[1])
-    bz = d10[1] + fu * (d11[1] - d10[1])
-    return ax + fv * (bx - ax), az + fv * (bz - az)
+    a0x = data[j, i, 0]
+    aux = data[j, i + 1, 0] - a0x
+    avx = data[j + 1, i, 0] - a0x
+    auvx = data[j + 1, i + 1, 0] - data[j + 1, i, 0] - aux
+    a0z = data[j, i, 1]
+    auz = data[j, i + 1, 1] - a0z
+    avz = data[j + 1, i, 1] - a0z
+    auvz = data[j + 1, i + 1, 1] - data[j + 1, i, 1] - auz
+    return (float(i), float(j), a0x, aux, avx, auvx, a0z, auz, avz, auvz)
+
+
+@nb.njit(cache=True, fastmath=_FM, inline="always")
+def in_cell(cell, u, v):
+    return u >= cell[0] and u < cell[0] + 1.0 and v >= cell[1] and v < cell[1] + 1.0
+
+
+@nb.njit(cache=True, fastmath=_FM, inline="always")
+def cell_value(cell, u, v):
+    """Bilinear (G_x, G_z) at (u, v) from the patch of its cell."""
+    fu = u - cell[0]
+    fv = v - cell[1]
+    return (cell[2] + fu * cell[3] + fv * (cell[4] + fu * cell[5]),
+            cell[6] + fu * cell[7] + fv * (cell[8] + fu * cell[9]))
+
+
+@nb.njit(cache=True, fastmath=_FM, inline="always")
+def far_field(meta, dx, theta):
+    """The fallback beyond the tabulated dx range: the point-dipole field (kept cheap on purpose: the full
+    closed form there would double the cost of the lookup path)."""
+    return dipole_half_grad_h2(dx, -meta[7], meta[6], theta, 8.0 * meta[8] * meta[9] * meta[10])
+
+
+@nb.njit(cache=True, fastmath=_FM, inline="always")
+def table_lookup(data, meta, dx, theta):
+    """Bilinear (G_x, G_z) at (dx, theta); the point-dipole far field beyond the tabulated dx range."""
+    u, v = table_coords(meta, dx, theta)
+    if not table_in_range(meta, u):
+        return far_field(meta, dx, theta)
+    return cell_value(table_cell(data, meta, u, v), u, v)
 
 
 @nb.njit(cache=True, fastmath=_FM)

@@ -34,8 +34,9 @@ from ..params import PlantParams
 from . import contact as _c
 from .contact import kelvin_voigt_step, mo_tangential_step, normal_constraint, reported_regime
 from .drive import dc_motor_advance, dc_motor_coefficients, lag_step, position_controller
-from .forces import (DRAG_LINEAR, DRAG_SCHILLER_NAUMANN, ForceTable, drag_coefficient, force_table,
-                     half_grad_h2_xz, table_lookup, wall_factor)
+from .forces import (DRAG_LINEAR, DRAG_SCHILLER_NAUMANN, NO_CELL, ForceTable, cell_value, drag_coefficient,
+                     far_field, force_table, half_grad_h2_xz, in_cell, table_cell, table_coords,
+                     table_in_range, wall_factor)
 
 STATE_FIELDS = ("x", "x_dot", "z", "z_dot", "phi", "phi_dot", "x_m", "x_m_dot", "i_x", "theta_m",
                 "theta_m_dot", "i_theta", "regime", "t")
@@ -157,7 +158,9 @@ def _rotor(ref, i, k, t, h):
 
 @nb.njit(cache=True, fastmath=_FM, inline="always")
 def _flush(v):
-    # subnormal floats make the compiled step several times slower
+    # Subnormal floats make the compiled step several times slower. Values decaying toward zero (drive
+    # currents and speeds, positions settling on a zero setpoint) are flushed once per frame: within one
+    # frame nothing decays by the factor 1e-28 it would take to go from 1e-280 to subnormal.
     return 0.0 if abs(v) < 1e-280 else v
 
 
@@ -216,6 +219,7 @@ def _advance_one(i, state, cmd, prm, ref, tdata, tmeta, diag, n_sub, h):
     constraint = p[P_CONTACT] == CONTACT_CONSTRAINT
     weight, kc, cc, el = p[P_W], p[P_KC], p[P_CC], p[P_EL]
     inertia, ks, kd, b1n, b3n, kr0, gamma = p[P_J], p[P_KS], p[P_KD], p[P_B1N], p[P_B3N], p[P_KR0], p[P_GAMMA]
+    cell = NO_CELL  # the force table's bilinear patch around the MO, kept while it stays in the cell
     for _ in range(n_sub):
         # 1. drives -> magnet pose
         if dc:
@@ -234,7 +238,13 @@ def _advance_one(i, state, cmd, prm, ref, tdata, tmeta, diag, n_sub, h):
             xmd = max(xmd, 0.0)
         # 2. magnetic force at the MO
         if table:
-            gx, gz = table_lookup(tdata, tmeta, x - xm, th)
+            gu, gv = table_coords(tmeta, x - xm, th)
+            if not in_cell(cell, gu, gv):
+                cell = table_cell(tdata, tmeta, gu, gv) if table_in_range(tmeta, gu) else NO_CELL
+            if cell[0] >= 0.0:
+                gx, gz = cell_value(cell, gu, gv)
+            else:
+                gx, gz = far_field(tmeta, x - xm, th)
         else:
             gx, gz = half_grad_h2_xz(x - xm, -y0, z - zm, th, ha, hb, hc)
         fmx = fc * gx
@@ -281,16 +291,16 @@ def _advance_one(i, state, cmd, prm, ref, tdata, tmeta, diag, n_sub, h):
             nexc += (n - n_lim) * h
         if regime == _c.REST:
             rest += h
-    state[i, S_X] = x
+    state[i, S_X] = _flush(x)
     state[i, S_XD] = _flush(xd)
-    state[i, S_Z] = z
+    state[i, S_Z] = _flush(z)
     state[i, S_ZD] = _flush(zd)
-    state[i, S_PHI] = phi
+    state[i, S_PHI] = _flush(phi)
     state[i, S_PHID] = _flush(phid)
-    state[i, S_XM] = xm
+    state[i, S_XM] = _flush(xm)
     state[i, S_XMD] = _flush(xmd)
     state[i, S_IX] = _flush(ix)
-    state[i, S_TH] = th
+    state[i, S_TH] = _flush(th)
     state[i, S_THD] = _flush(thd)
     state[i, S_ITH] = _flush(ith)
     state[i, S_REG] = regime
