@@ -299,6 +299,23 @@ class MagNavCore:
         ``skip`` (bool, (N,)): envs about to be reset (next-step autoreset); their plants are advanced
         but they draw no camera noise, so their streams stay those of a single env.
         """
+        self._advance(actions, skip)
+        o = self._out.copy()
+        terminated = o[:, _O_TERM] != 0.0
+        truncated = (o[:, _O_TRUNC] != 0.0) & ~terminated
+        return self._obs_buf.copy(), o[:, _O_REW], terminated, truncated, (o, self.diag.copy(), self.state.copy())
+
+    def step_single(self, action):
+        """``step`` of a one-env core with Python scalars: (obs, reward, terminated, truncated, info).
+        (A single env is dominated by per-call overheads: this path makes no per-entry NumPy calls.)"""
+        self._advance(action, None)
+        o = self._out[0].tolist()
+        terminated = o[_O_TERM] != 0.0
+        truncated = o[_O_TRUNC] != 0.0 and not terminated
+        info = self._info_row(o, self.diag[0].copy(), self.state[0].copy())
+        return self._obs_buf[0].copy(), o[_O_REW], terminated, truncated, info
+
+    def _advance(self, actions, skip: np.ndarray | None) -> None:
         raw_a = np.asarray(actions, dtype=np.float64).reshape(self.command.shape)
         post = self._post_args()
         if skip is None:
@@ -320,10 +337,6 @@ class MagNavCore:
             self.frame += 1
             _frame_post(self.state, self.diag, self._a, self.prev_action, self.frame, *post)
             self.prev_action[:] = self._a
-        o = self._out.copy()
-        terminated = o[:, _O_TERM] != 0.0
-        truncated = (o[:, _O_TRUNC] != 0.0) & ~terminated
-        return self._obs_buf.copy(), o[:, _O_REW], terminated, truncated, (o, self.diag.copy(), self.state.copy())
 
     @staticmethod
     def batch_info(raw) -> dict:
@@ -340,13 +353,17 @@ class MagNavCore:
     @staticmethod
     def row_info(raw, i: int) -> dict:
         """The same entries as ``batch_info`` for env i, as Python scalars."""
-        o, d, s = raw[0][i], raw[1][i], raw[2][i]
-        info = {k: float((o if src == "o" else d)[col]) for k, src, col in INFO_COLUMNS}
-        info["regime"] = int(d[P.D_REG])
+        return MagNavCore._info_row(raw[0][i].tolist(), raw[1][i], raw[2][i])
+
+    @staticmethod
+    def _info_row(o: list, d: np.ndarray, s: np.ndarray) -> dict:
+        dl = d.tolist()  # one conversion per row: float(a[k]) per entry costs more
+        info = {k: (o if src == "o" else dl)[col] for k, src, col in INFO_COLUMNS}
+        info["regime"] = int(dl[P.D_REG])
         info["state"] = s
         info["step_log"] = d
-        info["lost"] = bool(o[_O_LOST])
-        info["nonfinite"] = not o[_O_FINITE]
+        info["lost"] = o[_O_LOST] != 0.0
+        info["nonfinite"] = o[_O_FINITE] == 0.0
         return info
 
     def episode_metrics(self, idx=slice(None)) -> dict[str, np.ndarray]:

@@ -147,13 +147,11 @@ class MagNavEnv(gym.Env):
     def step(self, action):
         if self._needs_reset:
             raise RuntimeError("call reset() before step() (and after an episode ended)")
-        obs, rew, term, trunc, raw = self.core.step(action)
-        terminated, truncated = bool(term[0]), bool(trunc[0])
-        info = self.core.row_info(raw, 0)
+        obs, rew, terminated, truncated, info = self.core.step_single(action)
         if terminated or truncated:
             info["metrics"] = {k: float(v[0]) for k, v in self.core.episode_metrics([0]).items()}
             self._needs_reset = True
-        return obs[0], float(rew[0]), terminated, truncated, info
+        return obs, rew, terminated, truncated, info
 
     def render(self):
         if self.render_mode != "rgb_array":
