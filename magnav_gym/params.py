@@ -17,6 +17,7 @@ consistent, forces about 100x larger).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -420,11 +421,34 @@ def replace(obj: Any, **changes: Any) -> Any:
         if not hasattr(obj, head):
             raise KeyError(f"{type(obj).__name__} has no field {head!r}")
         flat[head] = replace(getattr(obj, head), **sub)
-    names = {f.name for f in dataclasses.fields(obj)}
+    names = _field_names(type(obj))
     for k in flat:
         if k not in names:
             raise KeyError(f"{type(obj).__name__} has no field {k!r}; valid: {sorted(names)}")
-    return dataclasses.replace(obj, **flat)
+    if not _plain(type(obj)):
+        return dataclasses.replace(obj, **flat)
+    # dataclasses.replace without passing every field through __init__ again (env resets call this once
+    # per episode): for a plain dataclass __init__ only stores the fields, then __post_init__ validates.
+    new = object.__new__(type(obj))
+    new.__dict__.update(obj.__dict__)
+    new.__dict__.update(flat)
+    post = getattr(new, "__post_init__", None)
+    if post is not None:
+        post()
+    return new
+
+
+@functools.lru_cache(maxsize=None)
+def _field_names(cls: type) -> frozenset[str]:
+    return frozenset(f.name for f in dataclasses.fields(cls))
+
+
+@functools.lru_cache(maxsize=None)
+def _plain(cls: type) -> bool:
+    """Every field set by __init__, no InitVar, no __slots__: replace() may copy the instance dict."""
+    fs = dataclasses.fields(cls)
+    return all(f.init for f in fs) and len(fs) == len(cls.__dataclass_fields__) and \
+        not hasattr(cls, "__slots__")
 
 
 def profile(name: str = "P") -> PlantParams:

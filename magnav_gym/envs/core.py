@@ -85,68 +85,91 @@ def _encoder(v, res):
     return v if res <= 0.0 else np.round(v / res) * res
 
 
+@nb.njit(cache=True, inline="always")
+def _scaled(out, inv_scales, j, v):
+    out[j] = min(max(v * inv_scales[j], -OBS_BOUND), OBS_BOUND)
+
+
 @nb.njit(cache=True)
 def _observe_row(out, cam, s, t, ref_row, preview_t0, prev_a, inv_scales, enc_res):
     """One observation row in the layout of ``spaces.observation_fields`` (value / scale, clipped)."""
     k = preview_t0.shape[0] - 1
-    vals = np.empty(out.shape[0])
-    vals[0] = cam[0]
-    vals[1] = cam[1]
-    vals[2] = _encoder(s[P.S_XM], enc_res[0])
-    vals[3] = _encoder(s[P.S_TH], enc_res[1])
+    _scaled(out, inv_scales, 0, cam[0])
+    _scaled(out, inv_scales, 1, cam[1])
+    _scaled(out, inv_scales, 2, _encoder(s[P.S_XM], enc_res[0]))
+    _scaled(out, inv_scales, 3, _encoder(s[P.S_TH], enc_res[1]))
     xr, vr = reference_at(ref_row, t)
-    vals[4] = xr
-    vals[5] = vr
+    _scaled(out, inv_scales, 4, xr)
+    _scaled(out, inv_scales, 5, vr)
     for j in range(k):
-        vals[6 + j] = reference_at(ref_row, t + preview_t0[1 + j])[0]
-    vals[6 + k] = prev_a[0]
-    vals[7 + k] = prev_a[1]
-    for j in range(out.shape[0]):
-        v = vals[j] * inv_scales[j]
-        out[j] = min(max(v, -OBS_BOUND), OBS_BOUND)
+        _scaled(out, inv_scales, 6 + j, reference_at(ref_row, t + preview_t0[1 + j])[0])
+    _scaled(out, inv_scales, 6 + k, prev_a[0])
+    _scaled(out, inv_scales, 7 + k, prev_a[1])
+
+
+@nb.njit(cache=True, inline="always")
+def _post_one(i, state, diag, a, prev_a, frame, max_frames, lost_distance, period, w, camera, camera_prev,
+              noise, noise_pos, sample, sigma, radius, latency, reference, preview_t0, inv_scales, enc_res,
+              macc, obs, out):
+    """Everything after the plant for env i: reward terms, episode end, camera, metrics, observation
+    (writes row i only)."""
+    d = diag[i]
+    s = state[i]
+    da2 = (a[i, 0] - prev_a[i, 0]) ** 2 + (a[i, 1] - prev_a[i, 1]) ** 2
+    tr, nf, ra, cost = frame_terms(d[P.D_E2], d[P.D_N2], d[P.D_NEXC], da2, period, w)
+    rew = tr + nf + ra
+    finite = np.isfinite(rew)
+    for j in range(s.shape[0]):
+        if not np.isfinite(s[j]):
+            finite = False
+    lost = abs(s[P.S_X] - s[P.S_XM]) > lost_distance
+    camera_prev[i, 0] = camera[i, 0]
+    camera_prev[i, 1] = camera[i, 1]
+    if sample[i]:
+        z0 = noise[i, noise_pos[i], 0]
+        z1 = noise[i, noise_pos[i], 1]
+        noise_pos[i] += 1
+        camera[i, 0] = s[P.S_X] + sigma[0] * z0
+        camera[i, 1] = s[P.S_PHI] * radius[i] + sigma[1] * z1
+    accumulate(macc[i], d, da2)
+    if finite:
+        _observe_row(obs[i], camera_prev[i] if latency else camera[i], s, frame[i] * period,
+                     reference[i], preview_t0, a[i], inv_scales, enc_res)
+    else:  # keep the env API finite; the state itself is reported in info
+        obs[i, :] = 0.0
+        rew = 0.0
+    o = out[i]
+    o[_O_REW] = rew
+    o[_O_TRACK] = tr
+    o[_O_NORMAL] = nf
+    o[_O_RATE] = ra
+    o[_O_COST] = cost
+    o[_O_TERM] = 1.0 if (lost or not finite) else 0.0
+    o[_O_TRUNC] = 1.0 if frame[i] >= max_frames else 0.0
+    o[_O_LOST] = 1.0 if lost else 0.0
+    o[_O_FINITE] = 1.0 if finite else 0.0
 
 
 @nb.njit(cache=True)
 def _frame_post(state, diag, a, prev_a, frame, max_frames, lost_distance, period, w, camera, camera_prev,
                 noise, noise_pos, sample, sigma, radius, latency, reference, preview_t0, inv_scales, enc_res,
                 macc, obs, out):
-    """Everything after the plant for every env: reward terms, episode end, camera, metrics, observation."""
+    """``_post_one`` for every env."""
     for i in range(state.shape[0]):
-        d = diag[i]
-        s = state[i]
-        da2 = (a[i, 0] - prev_a[i, 0]) ** 2 + (a[i, 1] - prev_a[i, 1]) ** 2
-        tr, nf, ra, cost = frame_terms(d[P.D_E2], d[P.D_N2], d[P.D_NEXC], da2, period, w)
-        rew = tr + nf + ra
-        finite = np.isfinite(rew)
-        for j in range(s.shape[0]):
-            if not np.isfinite(s[j]):
-                finite = False
-        lost = abs(s[P.S_X] - s[P.S_XM]) > lost_distance
-        camera_prev[i, 0] = camera[i, 0]
-        camera_prev[i, 1] = camera[i, 1]
-        if sample[i]:
-            z0 = noise[i, noise_pos[i], 0]
-            z1 = noise[i, noise_pos[i], 1]
-            noise_pos[i] += 1
-            camera[i, 0] = s[P.S_X] + sigma[0] * z0
-            camera[i, 1] = s[P.S_PHI] * radius[i] + sigma[1] * z1
-        accumulate(macc[i], d, da2)
-        if finite:
-            _observe_row(obs[i], camera_prev[i] if latency else camera[i], s, frame[i] * period,
-                         reference[i], preview_t0, a[i], inv_scales, enc_res)
-        else:  # keep the env API finite; the state itself is reported in info
-            obs[i, :] = 0.0
-            rew = 0.0
-        o = out[i]
-        o[_O_REW] = rew
-        o[_O_TRACK] = tr
-        o[_O_NORMAL] = nf
-        o[_O_RATE] = ra
-        o[_O_COST] = cost
-        o[_O_TERM] = 1.0 if (lost or not finite) else 0.0
-        o[_O_TRUNC] = 1.0 if frame[i] >= max_frames else 0.0
-        o[_O_LOST] = 1.0 if lost else 0.0
-        o[_O_FINITE] = 1.0 if finite else 0.0
+        _post_one(i, state, diag, a, prev_a, frame, max_frames, lost_distance, period, w, camera, camera_prev,
+                  noise, noise_pos, sample, sigma, radius, latency, reference, preview_t0, inv_scales, enc_res,
+                  macc, obs, out)
+
+
+@nb.njit(cache=True, parallel=True)
+def _frame_post_parallel(state, diag, a, prev_a, frame, max_frames, lost_distance, period, w, camera,
+                         camera_prev, noise, noise_pos, sample, sigma, radius, latency, reference, preview_t0,
+                         inv_scales, enc_res, macc, obs, out):
+    """``_frame_post`` over threads (rows are independent) for the large batches of the vector env."""
+    for i in nb.prange(state.shape[0]):
+        _post_one(i, state, diag, a, prev_a, frame, max_frames, lost_distance, period, w, camera, camera_prev,
+                  noise, noise_pos, sample, sigma, radius, latency, reference, preview_t0, inv_scales, enc_res,
+                  macc, obs, out)
 
 
 # info entries read straight from a column of the post-step output ("o") or the step log ("d")
@@ -335,7 +358,7 @@ class MagNavCore:
             P.advance(self.state, self.command, self.packed, self.reference, self.table, self.substeps,
                       self.substep, self.diag)
             self.frame += 1
-            _frame_post(self.state, self.diag, self._a, self.prev_action, self.frame, *post)
+            _frame_post_parallel(self.state, self.diag, self._a, self.prev_action, self.frame, *post)
             self.prev_action[:] = self._a
 
     @staticmethod
