@@ -164,8 +164,12 @@ def _flush(v):
     return 0.0 if abs(v) < 1e-280 else v
 
 
-@nb.njit(cache=True, fastmath=_FM)
-def _advance_one(i, state, cmd, prm, ref, tdata, tmeta, diag, n_sub, h):
+@nb.njit(cache=True, fastmath=_FM, inline="always")
+def _advance_model(i, state, cmd, prm, ref, tdata, tmeta, diag, n_sub, h, dc, table, constraint, law, shear,
+                   electro):
+    """One plant over one frame. The model switches are arguments so that ``_advance_one`` can pass
+    constants for the default model: its branches then fold away at compile time (fewer live values and
+    branches in the substep loop)."""
     p = prm[i]
     x = state[i, S_X]
     xd = state[i, S_XD]
@@ -205,18 +209,15 @@ def _advance_one(i, state, cmd, prm, ref, tdata, tmeta, diag, n_sub, h):
     s2, c2, cw2, sw2 = _rotor(ref, i, 2, t, h)
     s3, c3, cw3, sw3 = _rotor(ref, i, 3, t, h)
     multi = ref[i, 4] != 0.0 or ref[i, 7] != 0.0 or ref[i, 10] != 0.0
-    dc = p[P_DRIVE] == DRIVE_DC
     cx = dc_motor_coefficients(h, p[P_XL], p[P_XR], p[P_XKE], p[P_XKM], p[P_XETA], p[P_XJ], p[P_XB],
                                p[P_XRATIO])
     ct = dc_motor_coefficients(h, p[P_TL], p[P_TR], p[P_TKE], p[P_TKM], p[P_TETA], p[P_TJ], p[P_TB],
                                p[P_TRATIO])
     kpx, kdx, kpt, kdt, umax, tau = p[P_XKP], p[P_XKD], p[P_TKP], p[P_TKD], p[P_UMAX], p[P_TAU]
     xmin, xmax = p[P_XMIN], p[P_XMAX]
-    table = p[P_FMODEL] == FORCE_TABLE
     fc, y0, zm, ha, hb, hc = p[P_FC], p[P_Y0], p[P_ZM], p[P_A], p[P_B], p[P_C]
     wall, beta0, dmin, nu, mu = p[P_WALL], p[P_BETA0], p[P_DMIN], p[P_NU], p[P_MU]
-    law, shear, nflow, uref, epsu, rhof = p[P_LAW], p[P_SHEAR] != 0.0, p[P_NFLOW], p[P_UREF], p[P_EPSU], p[P_RHOF]
-    constraint = p[P_CONTACT] == CONTACT_CONSTRAINT
+    nflow, uref, epsu, rhof = p[P_NFLOW], p[P_UREF], p[P_EPSU], p[P_RHOF]
     weight, kc, cc, el = p[P_W], p[P_KC], p[P_CC], p[P_EL]
     inertia, ks, kd, b1n, b3n, kr0, gamma = p[P_J], p[P_KS], p[P_KD], p[P_B1N], p[P_B3N], p[P_KR0], p[P_GAMMA]
     cell = NO_CELL  # the force table's bilinear patch around the MO, kept while it stays in the cell
@@ -259,7 +260,7 @@ def _advance_one(i, state, cmd, prm, ref, tdata, tmeta, diag, n_sub, h):
         t_d = -(4.0 / 3.0) * c_rot * r * r * phid
         # 4. gravity-buoyancy, the (optional) electrostatic image force toward the wall, normal reaction
         f_el = 0.0
-        if el != 0.0:
+        if electro:
             g_el = max(gap, dmin)
             f_el = el / (g_el * g_el)
         if constraint:
@@ -319,6 +320,24 @@ def _advance_one(i, state, cmd, prm, ref, tdata, tmeta, diag, n_sub, h):
     d[D_REG] = reported_regime(regime, phid)
     d[D_REST] = rest
     d[D_XREF] = xr
+
+
+@nb.njit(cache=True, fastmath=_FM)
+def _advance_one(i, state, cmd, prm, ref, tdata, tmeta, diag, n_sub, h):
+    p = prm[i]
+    dc = p[P_DRIVE] == DRIVE_DC
+    table = p[P_FMODEL] == FORCE_TABLE
+    constraint = p[P_CONTACT] == CONTACT_CONSTRAINT
+    law = int(p[P_LAW])
+    shear = p[P_SHEAR] != 0.0
+    electro = p[P_EL] != 0.0
+    if dc and table and constraint and law == DRAG_LINEAR and not shear and not electro:
+        # the default model (both profiles but R's drag law), compiled with its switches as constants
+        _advance_model(i, state, cmd, prm, ref, tdata, tmeta, diag, n_sub, h, True, True, True, DRAG_LINEAR,
+                       False, False)
+    else:
+        _advance_model(i, state, cmd, prm, ref, tdata, tmeta, diag, n_sub, h, dc, table, constraint, law,
+                       shear, electro)
 
 
 @nb.njit(cache=True, fastmath=_FM)
