@@ -270,49 +270,62 @@ class MagNavCore:
 
     # ------------------------------------------------------------------------------------ reset
     def reset_env(self, i: int, seed: int | None, options: dict | None) -> tuple[np.ndarray, dict]:
+        """Reset env i; returns its observation and reset info."""
+        obs, infos = self.reset_envs([i], [seed], options)
+        return obs[0], infos[0]
+
+    def reset_envs(self, idx, seeds, options: dict | None) -> tuple[np.ndarray, list[dict]]:
+        """Reset the envs ``idx`` (seeds: one per env, ``None`` continues its streams); the same options
+        for all. Returns their observations (len(idx), L) and reset infos. The per-env part is only what
+        each env's own streams decide (its plant and reference); the rest is done for all at once."""
         cfg = self.config
         options = dict(options or {})
         unknown = set(options) - {"perturbation", "reference", "x0", "x_m0", "theta0"}
         if unknown:
             raise ValueError(f"unknown reset option(s) {sorted(unknown)}; valid: perturbation, reference, "
                              "x0, x_m0, theta0")
-        if seed is not None or self._plant_rng[i] is None:
-            self._plant_rng[i], noise_rng = episode_streams(seed)
-            self._noise.start(i, noise_rng)
-        rng = self._plant_rng[i]
-        # draw everything from the plant stream in a fixed order, even when options override it, so the
-        # streams of later episodes do not depend on the options
-        pert = cfg.randomization.sample(self.base_params, rng)
-        ref_row = cfg.scenario.sample(rng)
-        if "perturbation" in options:
-            pert = dict(options["perturbation"])
-        if "reference" in options:
-            ref_row = np.asarray(options["reference"], dtype=float).reshape(len(P.REFERENCE_FIELDS))
-        if pert:
-            params = apply_perturbation(self.base_params, pert)
-            self.packed[i] = P.pack_params(params, self.n_limit)
-        else:
-            params = self.base_params
-            self.packed[i] = self._base_packed
-        self.params[i] = params
-        self._radius[i] = params.mo.radius
-        self.perturbation[i] = pert
-        self.reference[i] = ref_row
+        idx = np.asarray(idx, dtype=np.int64).reshape(-1)
         theta0 = float(options.get("theta0", cfg.termination.initial_theta))
         x_m0 = float(options.get("x_m0", 0.0))
-        self.state[i] = P.initial_state(params, 1, x0=float(options.get("x0", 0.0)), x_m0=x_m0,
-                                        theta0=theta0)[0]
-        self.command[i] = (x_m0, theta0)
-        self.prev_action[i] = 0.0
+        x0 = float(options.get("x0", 0.0))
+        perts = []
+        for i, seed in zip(idx.tolist(), seeds):
+            if seed is not None or self._plant_rng[i] is None:
+                self._plant_rng[i], noise_rng = episode_streams(seed)
+                self._noise.start(i, noise_rng)
+            rng = self._plant_rng[i]
+            # draw everything from the plant stream in a fixed order, even when options override it, so
+            # the streams of later episodes do not depend on the options
+            pert = cfg.randomization.sample(self.base_params, rng)
+            ref_row = cfg.scenario.sample(rng)
+            if "perturbation" in options:
+                pert = dict(options["perturbation"])
+            if "reference" in options:
+                ref_row = np.asarray(options["reference"], dtype=float).reshape(len(P.REFERENCE_FIELDS))
+            if pert:
+                params = apply_perturbation(self.base_params, pert)
+                self.packed[i] = P.pack_params(params, self.n_limit)
+            else:
+                params = self.base_params
+                self.packed[i] = self._base_packed
+            self.params[i] = params
+            self._radius[i] = params.mo.radius
+            self.perturbation[i] = pert
+            self.reference[i] = ref_row
+            self.state[i] = P.initial_state(params, 1, x0=x0, x_m0=x_m0, theta0=theta0)[0]
+            perts.append(pert)
+        self.command[idx] = (x_m0, theta0)
+        self.prev_action[idx] = 0.0
         if cfg.action.mode == "absolute":
-            self.prev_action[i] = (x_m0 / cfg.action.x_range, theta0 / cfg.action.theta_range)
-        self.diag[i] = 0.0
-        self.frame[i] = 0
-        self.metrics.reset(i)
-        self._sample_camera(np.array([i]))
-        self.camera_prev[i] = self.camera[i]
-        info = {"perturbation": dict(pert), "reference": ref_row.copy(), "state": self.state[i].copy()}
-        return self._observe(np.array([i]))[0], info
+            self.prev_action[idx] = (x_m0 / cfg.action.x_range, theta0 / cfg.action.theta_range)
+        self.diag[idx] = 0.0
+        self.frame[idx] = 0
+        self.metrics.reset(idx)
+        self._sample_camera(idx)
+        self.camera_prev[idx] = self.camera[idx]
+        infos = [{"perturbation": dict(pert), "reference": self.reference[i].copy(), "state": self.state[i].copy()}
+                 for i, pert in zip(idx.tolist(), perts)]
+        return self._observe(idx), infos
 
     # ------------------------------------------------------------------------------------- step
     def step(self, actions, skip: np.ndarray | None = None):

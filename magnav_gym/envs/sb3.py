@@ -37,10 +37,8 @@ class MagNavSB3VecEnv(VecEnv):
         return [None if seed is None else seed + i for i in range(self.num_envs)]
 
     def reset(self):
-        obs = np.empty((self.num_envs, len(self.core.layout)), dtype=np.float32)
         seeds = self.seed(self._seed) if self._seed is not None else [None] * self.num_envs
-        for i in range(self.num_envs):
-            obs[i], _ = self.core.reset_env(i, seeds[i], None)
+        obs, _ = self.core.reset_envs(np.arange(self.num_envs), seeds, None)
         self._seed = None  # later resets continue the streams, like SB3's own VecEnvs
         self._ep_return[:] = 0.0
         self._ep_len[:] = 0
@@ -57,15 +55,16 @@ class MagNavSB3VecEnv(VecEnv):
         infos = [self.core.row_info(raw, i) for i in range(self.num_envs)]
         if done.any():
             metrics = self.core.episode_metrics()
-            for i in np.flatnonzero(done):
+            idx = np.flatnonzero(done)
+            for i in idx:
                 infos[i]["terminal_observation"] = obs[i].copy()
                 infos[i]["TimeLimit.truncated"] = bool(trunc[i] and not term[i])
                 infos[i]["episode"] = {"r": float(self._ep_return[i]), "l": int(self._ep_len[i]),
                                        "t": round(time.time() - self._t0, 6)}
                 infos[i]["metrics"] = {k: float(v[i]) for k, v in metrics.items()}
-                obs[i], _ = self.core.reset_env(i, None, None)
-                self._ep_return[i] = 0.0
-                self._ep_len[i] = 0
+            obs[idx] = self.core.reset_envs(idx, [None] * len(idx), None)[0]
+            self._ep_return[idx] = 0.0
+            self._ep_len[idx] = 0
         return obs, rew.astype(np.float32), done, infos
 
     def close(self) -> None:

@@ -61,20 +61,21 @@ class MagNavVectorEnv(VectorEnv):
             seeds = list(seed)
         options = dict(options or {})
         mask = options.pop("reset_mask", None)
-        idx = range(self.num_envs) if mask is None else np.flatnonzero(mask)
+        idx = np.arange(self.num_envs) if mask is None else np.flatnonzero(mask)
+        obs, env_infos = self.core.reset_envs(idx, [seeds[i] for i in idx], options or None)
+        self._obs[idx] = obs
+        self._autoreset[idx] = False
         infos: dict = {}
-        for i in idx:
-            self._obs[i], info = self.core.reset_env(i, seeds[i], options or None)
+        for i, info in zip(idx.tolist(), env_infos):
             infos = self._add_info(infos, info, i)
-            self._autoreset[i] = False
         return self._obs.copy(), infos
 
     def step(self, actions):
         was = self._autoreset
         obs, rew, term, trunc, raw = self.core.step(actions, skip=was if was.any() else None)
         if was.any():
-            for i in np.flatnonzero(was):
-                obs[i], _ = self.core.reset_env(i, None, None)
+            idx = np.flatnonzero(was)
+            obs[idx] = self.core.reset_envs(idx, [None] * len(idx), None)[0]
             rew = np.where(was, 0.0, rew)
             term = term & ~was
             trunc = trunc & ~was
