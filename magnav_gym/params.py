@@ -317,7 +317,7 @@ class NumericsParams:
 
     max_substep: float = _p(
         2e-4, "s", "measured: MODEL.md §1.15 proposes 1e-4 s; with the implicit drive update the metrics "
-        "change < 0.8 % from 2e-4 to 1e-4 s (tests/test_convergence.py), so 2e-4 s halves the cost",
+        "change < 0.8 % from 2e-4 to 1e-4 s (tests/test_metrics.py), so 2e-4 s halves the cost",
         "upper bound of the physics substep; the substep is control_period / ceil(control_period / max_substep)")
     force_model: str = _p(
         "table", "-", "reconstructed: 'table' (bilinear table over (dx, theta), built once from the closed "
