@@ -438,12 +438,12 @@ def replace(obj: Any, **changes: Any) -> Any:
     return new
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _field_names(cls: type) -> frozenset[str]:
     return frozenset(f.name for f in dataclasses.fields(cls))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _plain(cls: type) -> bool:
     """Every field set by __init__, no InitVar, no __slots__: replace() may copy the instance dict."""
     fs = dataclasses.fields(cls)
