@@ -36,37 +36,49 @@ class _CameraNoise:
 
     Gathering one row per env per frame is vectorised; the sequence an env sees depends only on its seed,
     not on the batch size, so the vector env equals N single envs.
+
+    Contract with the compiled step (which reads ``block[i, pos[i]]`` and increments ``pos[i]`` without a
+    bounds check): before every step, ``refill`` guarantees ``pos[i] < NOISE_BLOCK`` for every env that
+    samples. ``frames_left`` lets it skip the scan: it is a lower bound on the steps left before some
+    block runs out, and every draw outside the step (``next``, at a reset) or a new block (``start``)
+    invalidates it, so the next ``refill`` scans again. (Before this was kept, a reset drew a frame the
+    bound did not count and the kernel read past the block: the camera-noise overrun of 0.1.0.)
     """
 
     def __init__(self, n: int):
         self.rngs: list[np.random.Generator | None] = [None] * n
         self.block = np.zeros((n, NOISE_BLOCK, 2))
         self.pos = np.zeros(n, dtype=np.int64)
-        self.frames_left = 0  # frames every env can still draw before some block must be refilled
+        self.frames_left = 0
 
     def start(self, i: int, rng: np.random.Generator) -> None:
         self.rngs[i] = rng
         self.block[i] = rng.standard_normal((NOISE_BLOCK, 2))
         self.pos[i] = 0
+        self.frames_left = 0
+
+    def _draw_block(self, i: int) -> None:
+        self.block[i] = self.rngs[i].standard_normal((NOISE_BLOCK, 2))
+        self.pos[i] = 0
 
     def refill(self, mask: np.ndarray) -> None:
-        """Draw the next block for the envs in ``mask`` whose block is used up (one frame is drawn next)."""
-        if self.frames_left > 0:  # cheap path: no block can run out this frame
+        """Before a step: give every env in ``mask`` (those that draw a frame in it) an unread frame."""
+        if self.frames_left > 0:  # no block can run out this frame
             self.frames_left -= 1
             return
         for i in np.flatnonzero((self.pos >= NOISE_BLOCK) & mask):
-            self.block[i] = self.rngs[i].standard_normal((NOISE_BLOCK, 2))
-            self.pos[i] = 0
-        self.frames_left = NOISE_BLOCK - int(self.pos.max()) - 1
+            self._draw_block(i)
+        # every env's pos grows by at most one per step; the bound counts the steps after this one (an env
+        # outside ``mask`` left at the end of its block keeps it <= 0, so every step scans until its reset)
+        self.frames_left = NOISE_BLOCK - 1 - int(self.pos.max())
 
     def next(self, idx: np.ndarray) -> np.ndarray:
+        """One frame for each env in ``idx`` (at a reset), outside the compiled step."""
+        for i in idx[self.pos[idx] >= NOISE_BLOCK]:
+            self._draw_block(i)
         pos = self.pos[idx]
-        for j in np.flatnonzero(pos == NOISE_BLOCK):
-            i = idx[j]
-            self.block[i] = self.rngs[i].standard_normal((NOISE_BLOCK, 2))
-            self.pos[i] = 0
-            pos[j] = 0
         self.pos[idx] = pos + 1
+        self.frames_left = 0  # this draw is not in the bound
         return self.block[idx, pos]
 
 

@@ -1,0 +1,89 @@
+"""Memory safety of the compiled kernels and of the buffers they index.
+
+* The camera noise each env sees is exactly its own stream, frame after frame, across resets with and
+  without options and across block boundaries (the 0.1.0 overrun read another env's noise or memory past
+  the block after a reset; these tests fail on that code).
+* Every kernel runs a long stress under ``NUMBA_BOUNDSCHECK=1`` in a fresh numba cache (a warm cache
+  would hold kernels compiled without the checks).
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from magnav_gym.envs.core import NOISE_BLOCK, episode_streams
+from magnav_gym.envs.magnav_env import MagNavEnv
+from magnav_gym.envs.vector_env import MagNavVectorEnv
+from magnav_gym.physics import plant as P
+
+
+def _stream(seed: int, frames: int) -> np.ndarray:
+    """The first ``frames`` standard-normal pairs of an episode seed's noise stream, as the env draws them."""
+    rng = episode_streams(seed)[1]
+    blocks = -(-frames // NOISE_BLOCK)
+    return np.concatenate([rng.standard_normal((NOISE_BLOCK, 2)) for _ in range(blocks)])[:frames]
+
+
+def _drawn_z(core, i: int) -> np.ndarray:
+    """The standard normal behind env i's last camera sample."""
+    x = core.state[i, P.S_X]
+    return (core.camera[i, 0] - x) / core._sigma[0]
+
+
+def test_single_env_noise_is_its_stream_across_resets():
+    # the issue's reproduction: two steps, a reset with options (continuing the stream), then resets
+    env = MagNavEnv()
+    core = env.core
+    seen = []
+    env.reset(seed=0)
+    seen.append(_drawn_z(core, 0))
+    for _ in range(2):
+        env.step(np.zeros(2))
+        seen.append(_drawn_z(core, 0))
+    env.reset(options={"x0": 0.05})
+    seen.append(_drawn_z(core, 0))
+    for _ in range(2000):
+        _, _, term, trunc, _ = env.step(np.zeros(2))
+        seen.append(_drawn_z(core, 0))
+        assert core._noise.pos[0] <= NOISE_BLOCK
+        if term or trunc:
+            env.reset()
+            seen.append(_drawn_z(core, 0))
+    want = _stream(0, len(seen))[:, 0]
+    np.testing.assert_allclose(seen, want, rtol=0, atol=1e-6)
+
+
+def test_vector_env_noise_is_each_envs_stream_with_autoreset_and_options():
+    for n in (3, P.PARALLEL_THRESHOLD + 2):  # the serial and the threaded step path
+        venv = MagNavVectorEnv(n, overrides={"scenario.horizon": 2.0})  # 60 frames: many autoresets
+        core = venv.core
+        venv.reset(seed=100)
+        seen = [[_drawn_z(core, i)] for i in range(n)]
+        rng = np.random.default_rng(1)
+        for k in range(1300):  # > 2 noise blocks per env
+            venv.step(rng.uniform(-0.2, 0.2, (n, 2)))
+            for i in range(n):
+                seen[i].append(_drawn_z(core, i))  # an autoreset step draws the reset frame instead
+            if k % 211 == 0:  # partial resets with options continue the streams
+                mask = rng.random(n) < 0.5
+                venv.reset(options={"reset_mask": mask, "x0": 0.01})
+                for i in np.flatnonzero(mask):
+                    seen[i].append(_drawn_z(core, i))
+            assert core._noise.pos.max() <= NOISE_BLOCK
+        for i in range(n):
+            want = _stream(100 + i, len(seen[i]))[:, 0]
+            np.testing.assert_allclose(seen[i], want, rtol=0, atol=1e-6, err_msg=f"N={n}, env {i}")
+
+
+def test_kernels_stay_in_bounds_under_numba_boundscheck(tmp_path):
+    script = Path(__file__).with_name("stress_kernels.py")
+    env = dict(os.environ, NUMBA_BOUNDSCHECK="1", NUMBA_CACHE_DIR=str(tmp_path / "numba-cache"))
+    res = subprocess.run([sys.executable, str(script), "--steps", "100000"], env=env, capture_output=True,
+                         text=True, timeout=1800)
+    assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-4000:]
+    assert "total" in res.stdout
