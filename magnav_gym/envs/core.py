@@ -22,7 +22,8 @@ from ..params import force_scale
 from ..physics import plant as P
 from ..physics.forces import force_table
 from ..metrics import accumulate
-from ..scenarios import apply_perturbation, reference_at
+from ..physics.reference import as_row, reference_at
+from ..scenarios import apply_perturbation
 from . import reward as R
 from .reward import frame_terms
 from .spaces import (OBS_BOUND, ObservationLayout, _apply_actions, action_limits, action_space, apply_actions,
@@ -313,7 +314,7 @@ class MagNavCore:
             if "perturbation" in options:
                 pert = dict(options["perturbation"])
             if "reference" in options:
-                ref_row = np.asarray(options["reference"], dtype=float).reshape(len(P.REFERENCE_FIELDS))
+                ref_row = as_row(options["reference"])
             if pert:
                 params = apply_perturbation(self.base_params, pert)
                 self.packed[i] = P.pack_params(params, self.n_limit)

@@ -34,6 +34,7 @@ from ..params import PlantParams
 from . import contact as _c
 from .contact import kelvin_voigt_step, mo_tangential_step, normal_constraint, reported_regime
 from .drive import dc_motor_advance, dc_motor_coefficients, lag_step, position_controller
+from .reference import N_REF_COMPONENTS, REFERENCE_FIELDS, SHAPE0, empty_rows, shapes_at  # noqa: F401
 from .forces import (DRAG_LINEAR, DRAG_SCHILLER_NAUMANN, NO_CELL, ForceTable, cell_value, drag_coefficient,
                      far_field, force_table, half_grad_h2_xz, in_cell, table_cell, table_coords,
                      table_in_range, wall_factor)
@@ -42,9 +43,6 @@ STATE_FIELDS = ("x", "x_dot", "z", "z_dot", "phi", "phi_dot", "x_m", "x_m_dot", 
                 "theta_m_dot", "i_theta", "regime", "t")
 (S_X, S_XD, S_Z, S_ZD, S_PHI, S_PHID, S_XM, S_XMD, S_IX, S_TH, S_THD, S_ITH, S_REG, S_T) = range(14)
 
-N_REF_COMPONENTS = 4
-REFERENCE_FIELDS = ("offset",) + tuple(
-    f"{k}_{j}" for j in range(N_REF_COMPONENTS) for k in ("amplitude", "omega", "phase"))
 
 DIAG_FIELDS = ("e2_int", "e_abs_max", "N2_int", "N_max", "N_over_time", "N_excess_int", "N", "F_mx",
                "F_mz", "F_fr", "regime", "rest_time", "x_ref")
@@ -140,7 +138,7 @@ def initial_state(params: PlantParams, n: int = 1, x0: float = 0.0, x_m0: float 
 def reference_array(n: int, amplitude: float = 0.0, omega: float = 0.0, phase: float = 0.0,
                     offset: float = 0.0) -> np.ndarray:
     """(n, len(REFERENCE_FIELDS)) for a single sine x* = offset + A sin(w t + p)."""
-    r = np.zeros((n, len(REFERENCE_FIELDS)))
+    r = empty_rows(n)
     r[:, 0] = offset
     r[:, 1], r[:, 2], r[:, 3] = amplitude, omega, phase
     return r
@@ -209,6 +207,18 @@ def _advance_model(i, state, cmd, prm, ref, tdata, tmeta, diag, n_sub, h, dc, ta
     s2, c2, cw2, sw2 = _rotor(ref, i, 2, t, h)
     s3, c3, cw3, sw3 = _rotor(ref, i, 3, t, h)
     multi = ref[i, 4] != 0.0 or ref[i, 7] != 0.0 or ref[i, 10] != 0.0
+    # shapes (reference.py): cubic Hermite of (x*, x*') between the frame's ends, evaluated per substep
+    shaped = ref[i, SHAPE0] != 0.0
+    ga = gb = gc = gd = 0.0
+    inv_n = 1.0 / n_sub
+    if shaped:
+        span = n_sub * h
+        xa, va = shapes_at(ref[i], t)
+        xb, vb = shapes_at(ref[i], t + span)
+        ga, gb = xa, va * span
+        gc = 3.0 * (xb - xa) - (2.0 * va + vb) * span
+        gd = 2.0 * (xa - xb) + (va + vb) * span
+    k_sub = 0
     cx = dc_motor_coefficients(h, p[P_XL], p[P_XR], p[P_XKE], p[P_XKM], p[P_XETA], p[P_XJ], p[P_XB],
                                p[P_XRATIO])
     ct = dc_motor_coefficients(h, p[P_TL], p[P_TR], p[P_TKE], p[P_TKM], p[P_TETA], p[P_TJ], p[P_TB],
@@ -280,6 +290,10 @@ def _advance_model(i, state, cmd, prm, ref, tdata, tmeta, diag, n_sub, h, dc, ta
             s2, c2 = s2 * cw2 + c2 * sw2, c2 * cw2 - s2 * sw2
             s3, c3 = s3 * cw3 + c3 * sw3, c3 * cw3 - s3 * sw3
             xr += s1 + s2 + s3
+        if shaped:
+            k_sub += 1
+            q = k_sub * inv_n
+            xr += ga + q * (gb + q * (gc + q * gd))
         e = xr - x
         e2 += e * e * h
         if abs(e) > emax:
