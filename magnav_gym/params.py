@@ -24,6 +24,7 @@ from typing import Any
 
 MU0 = 4e-7 * math.pi  # vacuum permeability used everywhere (MODEL.md §1.3 note ii)
 G0 = 9.81  # m/s^2, std
+MAX_LATENCY_FRAMES = 300  # camera latency cap (10 s at 30 Hz): bounds the env's camera buffer
 
 
 def _p(default: Any, unit: str, source: str, doc: str = "") -> Any:
@@ -294,7 +295,8 @@ class SensorParams:
     camera_rate: float = _p(30.0, "Hz", "paper Sec. 2.3 (28-30 Hz); also the control rate")
     position_noise: float = _p(5e-5, "m", "paper T1 sigma_x")
     rotation_noise: float = _p(0.02, "rad", "reconstructed: surface markers")
-    latency_frames: int = _p(0, "frames", "reconstructed: optional one-frame latency ('small latency')")
+    latency_frames: int = _p(0, "frames", "reconstructed: the paper mentions a 'small latency'; the camera "
+                             "sample the controller sees is this many frames old (0..300)")
     encoder_resolution_x: float = _p(0.0, "m", "paper: optical encoders; 0 = exact")
     encoder_resolution_theta: float = _p(0.0, "rad", "paper: optical encoders; 0 = exact")
 
@@ -307,8 +309,10 @@ class SensorParams:
                      "encoder_resolution_theta")
         if self.camera_rate > 1000:
             raise ParameterError(f"SensorParams.camera_rate = {self.camera_rate} Hz: a camera, not a servo")
-        if self.latency_frames not in (0, 1):
-            raise ParameterError(f"SensorParams.latency_frames = {self.latency_frames}: must be 0 or 1")
+        if isinstance(self.latency_frames, bool) or not isinstance(self.latency_frames, int) or \
+                not 0 <= self.latency_frames <= MAX_LATENCY_FRAMES:
+            raise ParameterError(f"SensorParams.latency_frames = {self.latency_frames!r} frames: must be an "
+                                 f"integer in 0..{MAX_LATENCY_FRAMES}")
 
 
 @dataclass(frozen=True)

@@ -35,12 +35,14 @@ Randomisation draws each listed parameter per episode, with an explicit mode:
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
+import typing
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from .params import ParameterError, PlantParams, replace
+from .params import MAX_LATENCY_FRAMES, ParameterError, PlantParams, replace
 from .physics.reference import (N_REF_COMPONENTS, N_SHAPES, REFERENCE_FIELDS, SHAPE0, SHAPE_KINDS, SHAPE_WIDTH,
                                 SINE0, reference_at, reference_values)
 
@@ -423,10 +425,13 @@ class Perturbation:
             v = v0 + self.sigma * xi
         else:
             v = self.loc + self.sigma * xi
-        return min(max(v, self.minimum), self.maximum)
+        v = min(max(v, self.minimum), self.maximum)
+        if self.param not in VIRTUAL_PARAMS and is_integer_param(base, self.param):
+            return int(min(max(math.floor(v + 0.5), math.ceil(self.minimum)), math.floor(self.maximum)))
+        return v
 
 
-def base_value(base: PlantParams, dotted: str) -> float:
+def _leaf(base: PlantParams, dotted: str):
     obj = base
     for part in dotted.split("."):
         if not hasattr(obj, part):
@@ -436,7 +441,24 @@ def base_value(base: PlantParams, dotted: str) -> float:
         obj = getattr(obj, part)
     if isinstance(obj, bool) or not isinstance(obj, (int, float)):
         raise ParameterError(f"randomised parameter {dotted!r} is not a number")
-    return float(obj)
+    return obj
+
+
+def base_value(base: PlantParams, dotted: str) -> float:
+    return float(_leaf(base, dotted))
+
+
+def is_integer_param(base: PlantParams, dotted: str) -> bool:
+    """Integer parameters (e.g. ``sensor.latency_frames``) are drawn, then rounded to the nearest integer."""
+    return _integer_field(type(base), dotted)
+
+
+@functools.cache
+def _integer_field(cls: type, dotted: str) -> bool:
+    head, _, rest = dotted.partition(".")
+    hints = typing.get_type_hints(cls)
+    tp = hints[head]
+    return _integer_field(tp, rest) if rest else tp is int
 
 
 TABLE1 = (
@@ -462,7 +484,19 @@ class RandomizationParams:
             p.validate(base)
             if p.param in seen:
                 raise ParameterError(f"randomisation lists {p.param!r} twice")
+            if p.param == "sensor.latency_frames" and not p.maximum <= MAX_LATENCY_FRAMES:
+                raise ParameterError(f"perturbation sensor.latency_frames needs maximum <= "
+                                     f"{MAX_LATENCY_FRAMES} frames (it sizes the camera buffer), got {p.maximum}")
             seen.add(p.param)
+
+    def upper_bound(self, base: PlantParams, dotted: str) -> float:
+        """The largest value ``dotted`` can take in an episode (its base value if it is not randomised)."""
+        v = base_value(base, dotted)
+        if self.enabled:
+            for p in self.perturbations:
+                if p.param == dotted:
+                    return max(v, p.maximum)
+        return v
 
     def sample(self, base: PlantParams, rng: np.random.Generator) -> dict[str, float]:
         if not self.enabled:

@@ -30,6 +30,13 @@ VARIANTS = {  # plant models: every runtime switch of the kernel at least once
     "R kelvin-voigt, schiller-naumann": {"profile": "R", "plant.contact.model": "kelvin_voigt"},
     "P shear-thinning, long horizon, incremental": {"plant.fluid.shear_thinning": True,
                                                     "scenario.horizon": 40.0, "action.mode": "incremental"},
+    "P families, relative frame, history, random latency": {
+        "scenario": "train_mix", "observation.frame": "relative", "observation.history_frames": [1, 2, 5],
+        "observation.preview_frames": [3, 30], "reward.lost_weight": 1.0,
+        "randomization.perturbations": [{"param": "sensor.latency_frames", "mode": "absolute",
+                                         "distribution": "uniform", "loc": 1.5, "sigma": 2.0, "minimum": 0,
+                                         "maximum": 3}]},
+    "P held-out families": {"scenario.kind": "family", "scenario.families": ["chirp", "transit", "triangle"]},
 }
 
 
@@ -43,8 +50,8 @@ def _actions(rng, kind: str, shape) -> np.ndarray:
 
 def single_env(overrides: dict, steps: int, rng) -> int:
     over = dict(overrides)
-    prof = over.pop("profile", None)
-    env = MagNavEnv(profile=prof, overrides=over)
+    prof, scen = over.pop("profile", None), over.pop("scenario", None)
+    env = MagNavEnv(profile=prof, scenario=scen, overrides=over)
     env.reset(seed=int(rng.integers(1 << 31)))
     kinds = ("random", "bang", "wild", "zero")
     n = 0
@@ -68,8 +75,8 @@ def single_env(overrides: dict, steps: int, rng) -> int:
 
 def vector_env(overrides: dict, n_envs: int, steps: int, rng) -> int:
     over = dict(overrides)
-    prof = over.pop("profile", None)
-    venv = MagNavVectorEnv(n_envs, profile=prof, overrides=over)
+    prof, scen = over.pop("profile", None), over.pop("scenario", None)
+    venv = MagNavVectorEnv(n_envs, profile=prof, scenario=scen, overrides=over)
     venv.reset(seed=int(rng.integers(1 << 31)))
     n = 0
     while n < steps:

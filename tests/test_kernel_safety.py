@@ -32,7 +32,7 @@ def _stream(seed: int, frames: int) -> np.ndarray:
 def _drawn_z(core, i: int) -> np.ndarray:
     """The standard normal behind env i's last camera sample."""
     x = core.state[i, P.S_X]
-    return (core.camera[i, 0] - x) / core._sigma[0]
+    return (core.cam[i, 0, 0] - x) / core._sigma[i, 0]
 
 
 def test_single_env_noise_is_its_stream_across_resets():

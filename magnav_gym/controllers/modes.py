@@ -60,7 +60,9 @@ class ScriptedPolicy:
         self.fs = force_scale(p)
         self.initial_theta = 0.0
         ix = self.layout.index
-        self._i = {k: ix[k] for k in ("x_cam", "x_m", "theta_m", "x_ref", "x_ref_dot")}
+        need = ("x_cam", "x_m", "theta_m", "x_ref", "x_ref_dot")
+        self.layout.require(need, f"scripted policy {self.name}")
+        self._i = {k: ix[k] for k in need}
 
     # ------------------------------------------------------------------------------ protocol
     def initial_state(self, n: int) -> np.ndarray:

@@ -26,8 +26,10 @@ from ..physics.reference import as_row, reference_at
 from ..scenarios import apply_perturbation
 from . import reward as R
 from .reward import frame_terms
-from .spaces import (OBS_BOUND, ObservationLayout, _apply_actions, action_limits, action_space, apply_actions,
-                     raise_bad_action)
+from .spaces import (OBS_AHEAD_REL, OBS_BOUND, OBS_CAM_MOTION, OBS_CMD_X_REL, OBS_ERROR, OBS_PHI_CAM,
+                     OBS_PREV_ATH, OBS_PREV_AX, OBS_THETA_M, OBS_X_CAM, OBS_X_M, OBS_X_M_REL, OBS_X_REF,
+                     OBS_X_REF_AHEAD, OBS_X_REF_DOT, ObservationLayout, _apply_actions, action_limits,
+                     action_space, apply_actions, raise_bad_action)
 
 NOISE_BLOCK = 512  # frames of camera noise drawn at once per env (same stream for any batch size)
 
@@ -90,7 +92,7 @@ def episode_streams(seed: int | None) -> tuple[np.random.Generator, np.random.Ge
 
 
 # columns of the per-frame output of _frame_post
-_O_REW, _O_TRACK, _O_NORMAL, _O_RATE, _O_COST, _O_TERM, _O_TRUNC, _O_LOST, _O_FINITE, _O_N = range(10)
+_O_REW, _O_TRACK, _O_NORMAL, _O_RATE, _O_LOSTPEN, _O_COST, _O_TERM, _O_TRUNC, _O_LOST, _O_FINITE, _O_N = range(11)
 
 
 @nb.njit(cache=True)
@@ -98,56 +100,81 @@ def _encoder(v, res):
     return v if res <= 0.0 else np.round(v / res) * res
 
 
-@nb.njit(cache=True, inline="always")
-def _scaled(out, inv_scales, j, v):
-    out[j] = min(max(v * inv_scales[j], -OBS_BOUND), OBS_BOUND)
-
-
 @nb.njit(cache=True)
-def _observe_row(out, cam, s, t, ref_row, preview_t0, prev_a, inv_scales, enc_res):
-    """One observation row in the layout of ``spaces.observation_fields`` (value / scale, clipped)."""
-    k = preview_t0.shape[0] - 1
-    _scaled(out, inv_scales, 0, cam[0])
-    _scaled(out, inv_scales, 1, cam[1])
-    _scaled(out, inv_scales, 2, _encoder(s[P.S_XM], enc_res[0]))
-    _scaled(out, inv_scales, 3, _encoder(s[P.S_TH], enc_res[1]))
+def _observe_row(out, cam, lat, s, t, ref_row, cmd, prev_a, codes, args, period, inv_scales, enc_res):
+    """One observation row in the layout of ``spaces.observation_fields`` (value / scale, clipped).
+
+    cam: (depth, 2) camera samples of this env, newest first; the agent sees ``cam[lat]``."""
+    c0 = cam[lat, 0]
+    xm = _encoder(s[P.S_XM], enc_res[0])
+    th = _encoder(s[P.S_TH], enc_res[1])
     xr, vr = reference_at(ref_row, t)
-    _scaled(out, inv_scales, 4, xr)
-    _scaled(out, inv_scales, 5, vr)
-    for j in range(k):
-        _scaled(out, inv_scales, 6 + j, reference_at(ref_row, t + preview_t0[1 + j])[0])
-    _scaled(out, inv_scales, 6 + k, prev_a[0])
-    _scaled(out, inv_scales, 7 + k, prev_a[1])
+    for j in range(codes.shape[0]):
+        code = codes[j]
+        if code == OBS_X_CAM:
+            v = c0
+        elif code == OBS_PHI_CAM:
+            v = cam[lat, 1]
+        elif code == OBS_X_M:
+            v = xm
+        elif code == OBS_THETA_M:
+            v = th
+        elif code == OBS_X_REF:
+            v = xr
+        elif code == OBS_X_REF_DOT:
+            v = vr
+        elif code == OBS_X_REF_AHEAD:
+            v = reference_at(ref_row, t + args[j] * period)[0]
+        elif code == OBS_PREV_AX:
+            v = prev_a[0]
+        elif code == OBS_PREV_ATH:
+            v = prev_a[1]
+        elif code == OBS_ERROR:
+            v = xr - c0
+        elif code == OBS_X_M_REL:
+            v = xm - c0
+        elif code == OBS_AHEAD_REL:
+            v = reference_at(ref_row, t + args[j] * period)[0] - xr
+        elif code == OBS_CAM_MOTION:
+            v = c0 - cam[lat + args[j], 0]
+        elif code == OBS_CMD_X_REL:
+            v = cmd[0] - xm
+        else:  # OBS_CMD_TH_REL
+            v = cmd[1] - th
+        out[j] = min(max(v * inv_scales[j], -OBS_BOUND), OBS_BOUND)
 
 
 @nb.njit(cache=True, inline="always")
-def _post_one(i, state, diag, a, prev_a, frame, max_frames, lost_distance, period, w, camera, camera_prev,
-              noise, noise_pos, sample, sigma, radius, latency, reference, preview_t0, inv_scales, enc_res,
-              macc, obs, out):
+def _post_one(i, state, diag, a, prev_a, frame, max_frames, lost_distance, period, w, cam, noise, noise_pos,
+              sample, sigma, radius, lat, reference, command, codes, args, inv_scales, enc_res, macc, obs, out):
     """Everything after the plant for env i: reward terms, episode end, camera, metrics, observation
     (writes row i only)."""
     d = diag[i]
     s = state[i]
     da2 = (a[i, 0] - prev_a[i, 0]) ** 2 + (a[i, 1] - prev_a[i, 1]) ** 2
     tr, nf, ra, cost = frame_terms(d[P.D_E2], d[P.D_N2], d[P.D_NEXC], da2, period, w)
-    rew = tr + nf + ra
+    lost = abs(s[P.S_X] - s[P.S_XM]) > lost_distance
+    # losing the MO ends the episode: charge the frames it would have run, so ending early never pays
+    lp = -w[5] * (max_frames - frame[i]) if lost else 0.0
+    rew = tr + nf + ra + lp
     finite = np.isfinite(rew)
     for j in range(s.shape[0]):
         if not np.isfinite(s[j]):
             finite = False
-    lost = abs(s[P.S_X] - s[P.S_XM]) > lost_distance
-    camera_prev[i, 0] = camera[i, 0]
-    camera_prev[i, 1] = camera[i, 1]
-    if sample[i]:
+    if sample[i]:  # a new camera frame: shift the buffer (newest first)
+        ci = cam[i]
+        for k in range(ci.shape[0] - 1, 0, -1):
+            ci[k, 0] = ci[k - 1, 0]
+            ci[k, 1] = ci[k - 1, 1]
         z0 = noise[i, noise_pos[i], 0]
         z1 = noise[i, noise_pos[i], 1]
         noise_pos[i] += 1
-        camera[i, 0] = s[P.S_X] + sigma[0] * z0
-        camera[i, 1] = s[P.S_PHI] * radius[i] + sigma[1] * z1
+        ci[0, 0] = s[P.S_X] + sigma[i, 0] * z0
+        ci[0, 1] = s[P.S_PHI] * radius[i] + sigma[i, 1] * z1
     accumulate(macc[i], d, da2)
     if finite:
-        _observe_row(obs[i], camera_prev[i] if latency else camera[i], s, frame[i] * period,
-                     reference[i], preview_t0, a[i], inv_scales, enc_res)
+        _observe_row(obs[i], cam[i], lat[i], s, frame[i] * period, reference[i], command[i], a[i], codes, args,
+                     period, inv_scales, enc_res)
     else:  # keep the env API finite; the state itself is reported in info
         obs[i, :] = 0.0
         rew = 0.0
@@ -156,6 +183,7 @@ def _post_one(i, state, diag, a, prev_a, frame, max_frames, lost_distance, perio
     o[_O_TRACK] = tr
     o[_O_NORMAL] = nf
     o[_O_RATE] = ra
+    o[_O_LOSTPEN] = lp
     o[_O_COST] = cost
     o[_O_TERM] = 1.0 if (lost or not finite) else 0.0
     o[_O_TRUNC] = 1.0 if frame[i] >= max_frames else 0.0
@@ -164,25 +192,24 @@ def _post_one(i, state, diag, a, prev_a, frame, max_frames, lost_distance, perio
 
 
 @nb.njit(cache=True)
-def _frame_post(state, diag, a, prev_a, frame, max_frames, lost_distance, period, w, camera, camera_prev,
-                noise, noise_pos, sample, sigma, radius, latency, reference, preview_t0, inv_scales, enc_res,
-                macc, obs, out):
+def _frame_post(state, diag, a, prev_a, frame, max_frames, lost_distance, period, w, cam, noise, noise_pos,
+                sample, sigma, radius, lat, reference, command, codes, args, inv_scales, enc_res, macc, obs, out):
     """``_post_one`` for every env."""
     for i in range(state.shape[0]):
-        _post_one(i, state, diag, a, prev_a, frame, max_frames, lost_distance, period, w, camera, camera_prev,
-                  noise, noise_pos, sample, sigma, radius, latency, reference, preview_t0, inv_scales, enc_res,
-                  macc, obs, out)
+        _post_one(i, state, diag, a, prev_a, frame, max_frames, lost_distance, period, w, cam, noise, noise_pos,
+                  sample, sigma, radius, lat, reference, command, codes, args, inv_scales, enc_res, macc, obs,
+                  out)
 
 
 @nb.njit(cache=True, parallel=True)
-def _frame_post_parallel(state, diag, a, prev_a, frame, max_frames, lost_distance, period, w, camera,
-                         camera_prev, noise, noise_pos, sample, sigma, radius, latency, reference, preview_t0,
-                         inv_scales, enc_res, macc, obs, out):
+def _frame_post_parallel(state, diag, a, prev_a, frame, max_frames, lost_distance, period, w, cam, noise,
+                         noise_pos, sample, sigma, radius, lat, reference, command, codes, args, inv_scales,
+                         enc_res, macc, obs, out):
     """``_frame_post`` over threads (rows are independent) for the large batches of the vector env."""
     for i in nb.prange(state.shape[0]):
-        _post_one(i, state, diag, a, prev_a, frame, max_frames, lost_distance, period, w, camera, camera_prev,
-                  noise, noise_pos, sample, sigma, radius, latency, reference, preview_t0, inv_scales, enc_res,
-                  macc, obs, out)
+        _post_one(i, state, diag, a, prev_a, frame, max_frames, lost_distance, period, w, cam, noise, noise_pos,
+                  sample, sigma, radius, lat, reference, command, codes, args, inv_scales, enc_res, macc, obs,
+                  out)
 
 
 # info entries read straight from a column of the post-step output ("o") or the step log ("d")
@@ -190,6 +217,7 @@ INFO_COLUMNS = (
     ("reward/tracking", "o", _O_TRACK),
     ("reward/normal_force", "o", _O_NORMAL),
     ("reward/action_rate", "o", _O_RATE),
+    ("reward/lost", "o", _O_LOSTPEN),
     ("cost", "o", _O_COST),
     ("normal_force", "d", P.D_N),
     ("normal_force_max", "d", P.D_NMAX),
@@ -236,8 +264,10 @@ class MagNavCore:
         self.reference = np.zeros((n, len(P.REFERENCE_FIELDS)))
         self.command = np.zeros((n, 2))
         self.prev_action = np.zeros((n, 2))
-        self.camera = np.zeros((n, 2))  # last camera sample (x', phi')
-        self.camera_prev = np.zeros((n, 2))
+        sens = base.sensor
+        max_latency = int(config.randomization.upper_bound(base, "sensor.latency_frames"))
+        # camera samples (x', r phi') per env, newest first: the latency and the history frames read into it
+        self.cam = np.zeros((n, max_latency + config.observation.history_depth + 1, 2))
         self.diag = np.zeros((n, len(P.DIAG_FIELDS)))
         self.frame = np.zeros(n, dtype=np.int64)
         self.params = [base] * n
@@ -246,10 +276,9 @@ class MagNavCore:
         self._noise = _CameraNoise(n)
         self.metrics = _metrics.MetricAccumulator(n, self.period)
         self._radius = np.full(n, base.mo.radius)
-        sens = base.sensor
-        self._sigma = np.array([sens.position_noise, sens.rotation_noise * base.mo.radius])
-        self._latency = sens.latency_frames
-        self._preview_t0 = np.concatenate(([0.0], np.array(config.observation.preview_frames, float))) * self.period
+        self._sigma = np.zeros((n, 2))  # camera noise of x' and of r phi' (m), per env (sensing randomisation)
+        self._lat = np.zeros(n, dtype=np.int64)  # camera latency (frames), per env
+        self._set_sensing(np.arange(n), [base] * n)
         self._inv_scales = 1.0 / self.layout.scales
         self._enc_res = np.array([sens.encoder_resolution_x, sens.encoder_resolution_theta])
         self._weights = R.weights(config.reward, self.force_scale)
@@ -257,7 +286,8 @@ class MagNavCore:
         self._incremental = config.action.mode == "incremental"
         self._a = np.zeros((n, 2))
         self._lost_distance = config.termination.lost_distance
-        self._true = np.ones(n, dtype=bool)
+        self._sample = np.ones(n, dtype=bool)  # envs that take a camera frame this step (see step's skip)
+        self._sample_all = True
         self._obs_buf = np.zeros((n, len(self.layout)), dtype=np.float32)
         self._out = np.zeros((n, _O_N))
 
@@ -275,10 +305,11 @@ class MagNavCore:
         """_frame_post's arguments after (state, diag, a, prev_a, frame); all updated in place, so the
         tuple is built once (rebuilt when max_frames changes)."""
         if self._post is None:
-            self._post = (self._max_frames, self._lost_distance, self.period, self._weights, self.camera,
-                          self.camera_prev, self._noise.block, self._noise.pos, self._true, self._sigma,
-                          self._radius, self._latency, self.reference, self._preview_t0, self._inv_scales,
-                          self._enc_res, self.metrics.acc, self._obs_buf, self._out)
+            lay = self.layout
+            self._post = (self._max_frames, self._lost_distance, self.period, self._weights, self.cam,
+                          self._noise.block, self._noise.pos, self._sample, self._sigma, self._radius, self._lat,
+                          self.reference, self.command, lay.codes, lay.args, self._inv_scales, self._enc_res,
+                          self.metrics.acc, self._obs_buf, self._out)
         return self._post
 
     # ------------------------------------------------------------------------------------ reset
@@ -322,7 +353,6 @@ class MagNavCore:
                 params = self.base_params
                 self.packed[i] = self._base_packed
             self.params[i] = params
-            self._radius[i] = params.mo.radius
             self.perturbation[i] = pert
             self.reference[i] = ref_row
             self.state[i] = P.initial_state(params, 1, x0=x0, x_m0=x_m0, theta0=theta0)[0]
@@ -331,11 +361,11 @@ class MagNavCore:
         self.prev_action[idx] = 0.0
         if cfg.action.mode == "absolute":
             self.prev_action[idx] = (x_m0 / cfg.action.x_range, theta0 / cfg.action.theta_range)
+        self._set_sensing(idx, [self.params[i] for i in idx.tolist()])
         self.diag[idx] = 0.0
         self.frame[idx] = 0
         self.metrics.reset(idx)
         self._sample_camera(idx)
-        self.camera_prev[idx] = self.camera[idx]
         infos = [{"perturbation": dict(pert), "reference": self.reference[i].copy(), "state": self.state[i].copy()}
                  for i, pert in zip(idx.tolist(), perts)]
         return self._observe(idx), infos
@@ -368,11 +398,13 @@ class MagNavCore:
         raw_a = np.asarray(actions, dtype=np.float64).reshape(self.command.shape)
         post = self._post_args()
         if skip is None:
-            sample = self._true
+            if not self._sample_all:
+                self._sample[:] = True
+                self._sample_all = True
         else:
-            sample = ~skip
-            post = post[:8] + (sample,) + post[9:]
-        self._noise.refill(sample)
+            np.logical_not(skip, out=self._sample)
+            self._sample_all = False
+        self._noise.refill(self._sample)
         if self.num_envs < P.PARALLEL_THRESHOLD:  # one compiled call for the whole step
             bad = _step_serial(raw_a, self._a, self.command, self._incremental, self._action_limits,
                                self.state, self.packed, self.reference, self.table.data, self.table.meta,
@@ -420,15 +452,30 @@ class MagNavCore:
         return self.metrics.result(idx)
 
     # -------------------------------------------------------------------------------- sensors
+    def _set_sensing(self, idx: np.ndarray, params) -> None:
+        for i, p in zip(np.asarray(idx).tolist(), params):
+            sens = p.sensor
+            self._radius[i] = p.mo.radius
+            self._sigma[i] = (sens.position_noise, sens.rotation_noise * p.mo.radius)
+            if sens.latency_frames >= self.cam.shape[1] - self.config.observation.history_depth:
+                raise ValueError(f"latency {sens.latency_frames} frames exceeds the camera buffer; randomise "
+                                 "sensor.latency_frames only through the config's randomisation")
+            self._lat[i] = sens.latency_frames
+
     def _sample_camera(self, idx: np.ndarray) -> None:
+        """A camera frame at reset: the MO has rested there before t = 0, so every buffered frame sees it."""
         z = self._noise.next(idx)
-        self.camera[idx, 0] = self.state[idx, P.S_X] + self._sigma[0] * z[:, 0]
-        self.camera[idx, 1] = self.state[idx, P.S_PHI] * self._radius[idx] + self._sigma[1] * z[:, 1]
+        self.cam[idx, :, 0] = (self.state[idx, P.S_X] + self._sigma[idx, 0] * z[:, 0])[:, None]
+        self.cam[idx, :, 1] = (self.state[idx, P.S_PHI] * self._radius[idx] + self._sigma[idx, 1] * z[:, 1])[:, None]
+
+    def observed_camera(self) -> np.ndarray:
+        """(N, 2): the camera sample (x', r phi') each env's observation shows (after its latency)."""
+        return self.cam[np.arange(self.num_envs), self._lat]
 
     def _observe(self, idx: np.ndarray) -> np.ndarray:
         obs = np.empty((len(idx), len(self.layout)), dtype=np.float32)
         for row, i in enumerate(idx):
-            _observe_row(obs[row], self.camera_prev[i] if self._latency else self.camera[i], self.state[i],
-                         self.frame[i] * self.period, self.reference[i], self._preview_t0,
-                         self.prev_action[i], self._inv_scales, self._enc_res)
+            _observe_row(obs[row], self.cam[i], self._lat[i], self.state[i], self.frame[i] * self.period,
+                         self.reference[i], self.command[i], self.prev_action[i], self.layout.codes,
+                         self.layout.args, self.period, self._inv_scales, self._enc_res)
         return obs

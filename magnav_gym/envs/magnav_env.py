@@ -56,8 +56,28 @@ class MagNavEnv(gym.Env):
     | 8   | prev_action_x     | the last action                      | -    | 1         |
     | 9   | prev_action_theta | the last action                      | -    | 1         |
 
-    With ``plant.sensor.latency_frames = 1`` the camera entries are one frame old. The true state, N and
-    the contact regime are hidden (they are in ``info``).
+    ``observation.history_frames: [j, ...]`` adds ``dx_cam_j`` = x_cam(t) - x_cam(t - j frames) (m, scale
+    2 mm) before the previous actions. With ``plant.sensor.latency_frames = L`` every camera entry is L frames
+    old (any L in 0..300; randomisable per episode). The true state, N and the contact regime are hidden
+    (they are in ``info``).
+
+    ``observation.frame: relative`` replaces the world-frame positions by offsets from the camera's MO
+    position, so that a controller does not depend on where in the channel the task happens (the plant is
+    translation invariant along x between the stage ends):
+
+    | Name                 | Value                                        | Unit | Scale |
+    |----------------------|----------------------------------------------|------|-------|
+    | e_cam                | x*(t) - x_cam                                | m    | 0.01  |
+    | x_m_rel              | x_m (encoder) - x_cam                        | m    | 0.01  |
+    | theta_m              | magnet tilt, encoder                         | rad  | pi/2  |
+    | x_ref_dot            | reference speed                              | m/s  | 0.04  |
+    | ahead_k              | x*(t + k frames) - x*(t), per preview frame  | m    | 0.01  |
+    | dx_cam_j             | as above, per history frame                  | m    | 0.002 |
+    | cmd_x_rel            | linear-drive setpoint - encoder              | m    | 0.01  |
+    | cmd_theta_rel        | tilt setpoint - encoder                      | rad  | pi/2  |
+    | prev_action_x/_theta | the last action                              | -    | 1     |
+
+    The paper's scripted controllers need the absolute frame.
 
     ## Rewards
 
@@ -67,6 +87,9 @@ class MagNavEnv(gym.Env):
     * ``tracking = -1.0 * (1/T_c) int ((x* - x) / 1 mm)^2 dt``
     * ``normal_force = -0.5 * (1/T_c) int (N / 1 uN)^2 dt``
     * ``action_rate = -0.1 * |a_k - a_{k-1}|^2``
+    * ``lost = -w_l * (frames left in the horizon)``, once, when the MO is lost (``reward.lost_weight``,
+      0 in MagNav-v0: with rewards that are all negative, set it when training, or losing the MO ends an
+      episode's penalties early and an agent learns to do it)
 
     Each term is in ``info["reward/<name>"]``. ``info["cost"]`` is the mean excess of N over
     N_max = 3 uN during the step, in uN (the safety cost, for constrained RL).

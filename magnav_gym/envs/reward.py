@@ -5,6 +5,7 @@ Per control frame of length T_c, with the integrals accumulated over the physics
     tracking      = -w_e * (1/T_c) int (e / e_s)^2 dt              e = x* - x, e_s = 1 mm
     normal_force  = -w_N * (1/T_c) int (N / N_s)^2 dt              N_s = 1 uN (x force scale, Profile R)
     action_rate   = -w_u * |a_k - a_{k-1}|^2                       a in [-1, 1]^2
+    lost          = -w_l * (K - k)   once, at the frame k where the MO is lost (K = frames per episode)
     cost (info, not reward) = (1/T_c) int max(0, N - N_max) dt / N_s     N_max = 3 uN (paper T1)
 """
 
@@ -18,7 +19,7 @@ import numpy as np
 
 from ..params import ParameterError
 
-TERMS = ("tracking", "normal_force", "action_rate")
+TERMS = ("tracking", "normal_force", "action_rate", "lost")
 
 
 def _f(default, unit, doc=""):
@@ -33,9 +34,11 @@ class RewardParams:
     normal_scale: float = _f(1e-6, "N", "N_s in Profile P; multiplied by the profile's force scale")
     action_rate_weight: float = _f(0.1, "-", "w_u")
     normal_limit: float = _f(3e-6, "N", "N_max of the safety cost in Profile P (paper T1); x force scale")
+    lost_weight: float = _f(0.0, "-", "w_l: per frame not run when the MO is lost (termination); with "
+                            "negative rewards, 0 lets an agent end an episode early by losing the MO")
 
     def validate(self) -> None:
-        for k in ("tracking_weight", "normal_weight", "action_rate_weight"):
+        for k in ("tracking_weight", "normal_weight", "action_rate_weight", "lost_weight"):
             v = getattr(self, k)
             if not (math.isfinite(v) and v >= 0):
                 raise ParameterError(f"reward.{k} = {v}: must be >= 0")
@@ -46,9 +49,9 @@ class RewardParams:
 
 
 def weights(p: RewardParams, force_scale: float) -> np.ndarray:
-    """(w_e, e_s, w_N, N_s, w_u) as the kernel takes them; N_s scaled by the profile's force scale."""
+    """(w_e, e_s, w_N, N_s, w_u, w_l) as the kernel takes them; N_s scaled by the profile's force scale."""
     return np.array([p.tracking_weight, p.error_scale, p.normal_weight, p.normal_scale * force_scale,
-                     p.action_rate_weight])
+                     p.action_rate_weight, p.lost_weight])
 
 
 @nb.njit(cache=True)

@@ -107,30 +107,67 @@ def action_for_setpoints(sp: np.ndarray, previous: np.ndarray, p: ActionParams) 
 LENGTH_SCALE = 0.02  # m: observation unit of positions
 SPEED_SCALE = 0.04  # m/s: observation unit of speeds (peak of the sim preset is 37.8 mm/s)
 ANGLE_SCALE = math.pi / 2  # rad
+OFFSET_SCALE = 0.01  # m: observation unit of the relative frame's offsets (errors, magnet - MO)
+MOTION_SCALE = 0.002  # m: observation unit of the camera's motion over the history frames
 OBS_BOUND = 10.0
+
+# What each observation entry is (the kernel in envs/core.py computes entry j from OBS_CODES[j] and its
+# argument); "cam" is the camera sample the agent sees (after the latency).
+(OBS_X_CAM, OBS_PHI_CAM, OBS_X_M, OBS_THETA_M, OBS_X_REF, OBS_X_REF_DOT, OBS_X_REF_AHEAD, OBS_PREV_AX,
+ OBS_PREV_ATH, OBS_ERROR, OBS_X_M_REL, OBS_AHEAD_REL, OBS_CAM_MOTION, OBS_CMD_X_REL, OBS_CMD_TH_REL) = range(15)
+FRAMES = ("absolute", "relative")
 
 
 @dataclass(frozen=True)
 class ObservationParams:
+    frame: str = _f("absolute", "-", "'absolute' (positions in the world frame: MagNav-v0) or 'relative' "
+                    "(positions relative to the camera's MO: errors and offsets only, invariant to where in "
+                    "the channel the task happens)")
     preview_frames: tuple[int, ...] = _f((5, 10), "frames", "x* this many frames ahead (0.17 s, 0.33 s)")
+    history_frames: tuple[int, ...] = _f((), "frames", "camera motion x_cam(t) - x_cam(t - j frames) for each j")
 
     def validate(self) -> None:
-        if any((not isinstance(k, int)) or k <= 0 for k in self.preview_frames):
-            raise ParameterError(f"observation.preview_frames = {self.preview_frames}: positive integers")
+        if self.frame not in FRAMES:
+            raise ParameterError(f"observation.frame = {self.frame!r}: must be one of {FRAMES}")
+        for name in ("preview_frames", "history_frames"):
+            v = getattr(self, name)
+            if any((not isinstance(k, int)) or isinstance(k, bool) or not 0 < k <= 300 for k in v):
+                raise ParameterError(f"observation.{name} = {v}: integers in 1..300 (frames)")
+            if len(set(v)) != len(v):
+                raise ParameterError(f"observation.{name} = {v}: repeated entries")
+
+    @property
+    def history_depth(self) -> int:
+        return max(self.history_frames, default=0)
 
 
-def observation_fields(p: ObservationParams) -> tuple[tuple[str, str, float], ...]:
-    """(name, unit, scale) of every observation entry; obs[k] = value / scale, float32, clipped to +-10."""
+def observation_fields(p: ObservationParams) -> tuple[tuple[str, str, float, int, int], ...]:
+    """(name, unit, scale, code, argument) of every observation entry; obs[k] = value / scale, float32,
+    clipped to +-10. The argument is the preview or history length in frames."""
+    history = tuple((f"dx_cam_{j}", "m", MOTION_SCALE, OBS_CAM_MOTION, j) for j in p.history_frames)
+    if p.frame == "relative":
+        return (
+            ("e_cam", "m", OFFSET_SCALE, OBS_ERROR, 0),  # x*(t) - x_cam: the tracking error the camera sees
+            ("x_m_rel", "m", OFFSET_SCALE, OBS_X_M_REL, 0),  # magnet x (encoder) - x_cam
+            ("theta_m", "rad", ANGLE_SCALE, OBS_THETA_M, 0),  # magnet tilt, encoder
+            ("x_ref_dot", "m/s", SPEED_SCALE, OBS_X_REF_DOT, 0),  # reference speed
+        ) + tuple((f"ahead_{k}", "m", OFFSET_SCALE, OBS_AHEAD_REL, k) for k in p.preview_frames) + history + (
+            ("cmd_x_rel", "m", OFFSET_SCALE, OBS_CMD_X_REL, 0),  # linear-drive setpoint - encoder
+            ("cmd_theta_rel", "rad", ANGLE_SCALE, OBS_CMD_TH_REL, 0),  # tilt setpoint - encoder
+            ("prev_action_x", "-", 1.0, OBS_PREV_AX, 0),
+            ("prev_action_theta", "-", 1.0, OBS_PREV_ATH, 0),
+        )
     return (
-        ("x_cam", "m", LENGTH_SCALE),  # camera MO position (noisy, camera rate, optional latency)
-        ("phi_cam", "m", LENGTH_SCALE),  # camera MO rotation times r: rolling distance (noisy)
-        ("x_m", "m", LENGTH_SCALE),  # magnet x, encoder
-        ("theta_m", "rad", ANGLE_SCALE),  # magnet tilt, encoder
-        ("x_ref", "m", LENGTH_SCALE),  # reference x*(t)
-        ("x_ref_dot", "m/s", SPEED_SCALE),  # reference speed
-    ) + tuple((f"x_ref_ahead_{k}", "m", LENGTH_SCALE) for k in p.preview_frames) + (
-        ("prev_action_x", "-", 1.0),
-        ("prev_action_theta", "-", 1.0),
+        ("x_cam", "m", LENGTH_SCALE, OBS_X_CAM, 0),  # camera MO position (noisy, camera rate, latency)
+        ("phi_cam", "m", LENGTH_SCALE, OBS_PHI_CAM, 0),  # camera MO rotation times r: rolling distance
+        ("x_m", "m", LENGTH_SCALE, OBS_X_M, 0),  # magnet x, encoder
+        ("theta_m", "rad", ANGLE_SCALE, OBS_THETA_M, 0),  # magnet tilt, encoder
+        ("x_ref", "m", LENGTH_SCALE, OBS_X_REF, 0),  # reference x*(t)
+        ("x_ref_dot", "m/s", SPEED_SCALE, OBS_X_REF_DOT, 0),  # reference speed
+    ) + tuple((f"x_ref_ahead_{k}", "m", LENGTH_SCALE, OBS_X_REF_AHEAD, k) for k in p.preview_frames) + \
+        history + (
+        ("prev_action_x", "-", 1.0, OBS_PREV_AX, 0),
+        ("prev_action_theta", "-", 1.0, OBS_PREV_ATH, 0),
     )
 
 
@@ -138,10 +175,13 @@ class ObservationLayout:
     """Names, units and scales of the observation; ``layout.index["x_cam"]`` and ``layout.unscale(obs)``."""
 
     def __init__(self, p: ObservationParams):
+        self.params = p
         self.fields = observation_fields(p)
         self.names = tuple(f[0] for f in self.fields)
         self.units = tuple(f[1] for f in self.fields)
         self.scales = np.array([f[2] for f in self.fields])
+        self.codes = np.array([f[3] for f in self.fields], dtype=np.int64)
+        self.args = np.array([f[4] for f in self.fields], dtype=np.int64)
         self.index = {n: i for i, n in enumerate(self.names)}
         self.preview_frames = p.preview_frames
 
@@ -157,4 +197,14 @@ class ObservationLayout:
 
     def get(self, obs: np.ndarray, name: str):
         """Physical value of one named entry of an observation (or batch)."""
+        if name not in self.index:
+            raise KeyError(f"observation has no entry {name!r} (frame {self.params.frame!r}); entries: "
+                           f"{', '.join(self.names)}")
         return np.asarray(obs, dtype=np.float64)[..., self.index[name]] * self.scales[self.index[name]]
+
+    def require(self, names, who: str) -> None:
+        """Raise a clear error if a controller needs entries this layout lacks."""
+        missing = [n for n in names if n not in self.index]
+        if missing:
+            raise ValueError(f"{who} needs the observation entries {missing}, which observation.frame = "
+                             f"{self.params.frame!r} does not have; use observation.frame: absolute")

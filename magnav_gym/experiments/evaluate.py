@@ -69,12 +69,17 @@ def _check_trained_config(path: Path, config: EnvConfig) -> None:
     rec = path.parent / "run.yaml"
     if not rec.is_file():
         return
+    from ..config import from_dict
+
     trained = (yaml.safe_load(rec.read_text()) or {}).get("config", {})
     for part in ("action", "observation"):
-        want, have = trained.get(part), to_dict(getattr(config, part))
-        if want is not None and want != have:
-            raise ValueError(f"{path} was trained with {part} = {want}, but the evaluation env has {part} = "
-                             f"{have}: evaluate it with a --config that matches {rec}")
+        have = getattr(config, part)
+        if trained.get(part) is None:
+            continue
+        want = from_dict(type(have), trained[part], part)  # fields added since then take their defaults
+        if want != have:
+            raise ValueError(f"{path} was trained with {part} = {to_dict(want)}, but the evaluation env has "
+                             f"{part} = {to_dict(have)}: evaluate it with a --config that matches {rec}")
 
 
 def summarize(metrics: dict[str, np.ndarray]) -> dict[str, dict[str, float]]:
