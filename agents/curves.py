@@ -8,6 +8,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from magnav_gym.fileio import save_figure
+
 PANELS = (("rollout/ep_rew_mean", "episode return", 1.0), ("eval/Er", "Er (mm), eval episodes", 1e3),
           ("eval/NMax", "NMax (uN), eval episodes", 1e6), ("eval/ErMax", "ErMax (mm), eval episodes", 1e3))
 
@@ -49,10 +51,7 @@ def plot_learning_curve(run: str | Path, references: dict[str, dict[str, float]]
         ax.set_xlabel("env steps")
     fig.tight_layout()
     path = run / "learning_curve.png"
-    tmp = path.with_name(".learning_curve.tmp.png")
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    tmp.replace(path)
+    save_figure(fig, path)
     return path
 
 

@@ -20,12 +20,15 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from magnav_gym.config import ConfigError, _Loader, atomic_write_text, make_config, write_run_record
+from magnav_gym.config import ConfigError, _Loader, make_config, write_run_record
+from magnav_gym.fileio import atomic_write_text
+from magnav_gym.envs.reward import TERMS
 from magnav_gym.registration import ENV_ID
 
 from .factory import VECNORM_FILE, NormalizedPolicy, make_vec_env
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs" / "agents"
+_INFO_SCALARS = tuple(f"reward/{t}" for t in TERMS) + ("cost",)
 ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "normalize")
 
 
@@ -78,7 +81,7 @@ def _metrics_callback(eval_every: int, n_episodes: int, seed: int, env_cfg):
 
         def _on_step(self) -> bool:
             for info in self.locals.get("infos", ()):
-                for k in ("reward/tracking", "reward/normal_force", "reward/action_rate", "cost"):
+                for k in _INFO_SCALARS:
                     if k in info:
                         self._sums[k] = self._sums.get(k, 0.0) + float(info[k])
                 self._n += 1
@@ -120,7 +123,7 @@ def train(algo: str, *, timesteps: int | None = None, seed: int = 0, out: str | 
           config: str | Path | None = None, env_config: str | Path | None = None,
           env_overrides: dict | None = None, resume: bool = False,
           n_envs: int | None = None, checkpoint_every: int = 50_000, eval_every: int = 50_000,
-          eval_episodes: int = 16, progress: bool = True, quiet: bool = False) -> Path:
+          eval_episodes: int = 16, progress: bool = True, quiet: bool = False, threads: int = 1) -> Path:
     """Train and save ``model.zip`` + ``vecnormalize.pkl`` + ``run.yaml`` + ``train.json`` into ``out``.
 
     ``config``: hyperparameters (rl_zoo3 YAML); ``env_config``: the env (an env YAML, as for ``gym.make``),
@@ -128,6 +131,9 @@ def train(algo: str, *, timesteps: int | None = None, seed: int = 0, out: str | 
     """
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
 
+    import torch
+
+    torch.set_num_threads(int(threads))  # small MLPs: one thread is faster than two here (benchmarked)
     hp = load_hyperparams(algo, config)
     env_cfg = make_config(env_config, overrides=env_overrides)
     n_envs = int(n_envs or hp.pop("n_envs", 1))
@@ -174,7 +180,8 @@ def train(algo: str, *, timesteps: int | None = None, seed: int = 0, out: str | 
     steps = int(model.num_timesteps) - done
     record = {"algo": algo, "seed": seed, "total_timesteps": int(model.num_timesteps), "n_envs": n_envs,
               "wall_seconds_this_run": wall, "env_steps_per_s": steps / wall if wall > 0 else None,
-              "hyperparameters": {"policy": policy, "normalize": normalize, **hp}, "resumed": resume}
+              "hyperparameters": {"policy": policy, "normalize": normalize, **hp}, "resumed": resume,
+              "torch_threads": int(threads)}
     atomic_write_text(outdir / "train.json", json.dumps(record, indent=2, default=str))
     write_run_record(outdir, env_cfg, {"seed": seed}, {"train": record})
     if not quiet:

@@ -18,7 +18,8 @@ def run_episode(scenario: str = "mc", seed: int = 0, seconds: float | None = Non
     import gymnasium as gym
 
     import magnav_gym  # noqa: F401
-    from magnav_gym.config import atomic_write_text, write_run_record
+    from magnav_gym.config import write_run_record
+    from magnav_gym.fileio import atomic_write_text
     from magnav_gym.controllers import Mode1
     from magnav_gym.physics import plant as P
 
@@ -83,11 +84,9 @@ def _plot(rows: dict, path: Path, n_limit: float) -> Path:
     ax[2].set_xlabel("t (s)")
     ax[2].legend(loc="upper right", fontsize=8)
     fig.tight_layout()
-    tmp = path.with_name("." + path.name)
-    fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
-    tmp.replace(path)
-    return path
+    from magnav_gym.fileio import save_figure
+
+    return save_figure(fig, path)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -122,6 +121,7 @@ def main(argv: list[str] | None = None) -> int:
     t.add_argument("--checkpoint-every", type=int, default=50_000, help="env steps between checkpoints")
     t.add_argument("--eval-every", type=int, default=50_000, help="env steps between evaluation episodes")
     t.add_argument("--resume", action="store_true", help="continue from the last checkpoint in --out")
+    t.add_argument("--threads", type=int, default=1, help="torch threads (1 is fastest for these MLPs)")
     c = sub.add_parser("compare", help="learned vs scripted controllers on the same seeds (+ robustness)")
     c.add_argument("--policies", default="mode1,mode2,mode3,ppo", help="comma-separated names or .zip paths")
     c.add_argument("--trials", type=int, default=500)
@@ -158,7 +158,7 @@ def main(argv: list[str] | None = None) -> int:
             train(args.algo, timesteps=args.timesteps, seed=args.seed, out=args.out, config=args.config,
                   env_config=args.env_config,
                   resume=args.resume, n_envs=args.n_envs, checkpoint_every=args.checkpoint_every,
-                  eval_every=args.eval_every)
+                  eval_every=args.eval_every, threads=args.threads)
         elif args.cmd == "compare":
             from magnav_gym.experiments.compare import compare
 

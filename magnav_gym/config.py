@@ -28,6 +28,7 @@ from typing import Any
 
 import yaml
 
+from .fileio import atomic_write_text  # noqa: F401 - re-exported (older imports)
 from .params import ParameterError, PlantParams, profile
 from .scenarios import RandomizationParams, ScenarioParams, scenario
 from .envs.reward import RewardParams
@@ -255,18 +256,6 @@ def versions() -> dict[str, str]:
         except metadata.PackageNotFoundError:
             pass
     return out
-
-
-def atomic_write_text(path: str | os.PathLike, text: str) -> None:
-    """Write ``text`` to ``path`` via a temporary file and rename, so a crash never leaves half a file."""
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    tmp = p.with_name(f".{p.name}.tmp{os.getpid()}")
-    with open(tmp, "w", encoding="utf-8") as fh:
-        fh.write(text)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, p)
 
 
 def write_run_record(directory: str | os.PathLike, config: EnvConfig, seeds: Any, extra: Mapping | None = None) -> Path:

@@ -25,6 +25,17 @@ from .physics.plant import D_E2, D_EMAX, D_N2, D_NMAX, D_NOVER
 KEYS = ("Er", "ErMax", "In", "NMax", "N_rms", "T_over", "smoothness", "T")
 UNITS = {"Er": "m", "ErMax": "m", "In": "N^2 s", "NMax": "N", "N_rms": "N", "T_over": "s",
          "smoothness": "-", "T": "s"}
+# how reports show each metric: (factor from SI, unit shown)
+DISPLAY = {"Er": (1e3, "mm"), "ErMax": (1e3, "mm"), "In": (1.0, "N^2 s"), "NMax": (1e6, "uN"),
+           "N_rms": (1e6, "uN"), "T_over": (1.0, "s"), "smoothness": (1.0, "-"), "T": (1.0, "s")}
+
+
+def fmt(key: str, value) -> str:
+    """A metric value (SI) as reports print it: In in scientific notation, the rest scaled to 3 decimals."""
+    if value is None or not np.isfinite(value):
+        return "n/a"
+    f, _ = DISPLAY[key]
+    return f"{value:.3e}" if key == "In" else f"{value * f:.3f}"
 
 _E2, _EMAX, _N2, _NMAX, _NOVER, _DA2, _K = range(7)
 

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from magnav_gym.envs.magnav_env import MagNavEnv
+from magnav_gym.envs.reward import TERMS
 from magnav_gym.envs.vector_env import MagNavVectorEnv
 from magnav_gym.params import ParameterError
 from magnav_gym.physics import plant as P
@@ -123,4 +124,4 @@ def test_losing_the_mo_costs_the_frames_not_run():
         assert info["reward/lost"] == 0.0
     assert term and info["lost"]
     assert info["reward/lost"] == pytest.approx(-2.0 * (env.core.max_frames - k))
-    assert r == pytest.approx(sum(info[f"reward/{t}"] for t in ("tracking", "normal_force", "action_rate", "lost")))
+    assert r == pytest.approx(sum(info[f"reward/{t}"] for t in TERMS))

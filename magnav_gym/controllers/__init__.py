@@ -1,5 +1,5 @@
 """The paper's controllers as policies with SB3's predict() protocol (MODEL.md §5)."""
 
-from .modes import POLICIES, Mode1, Mode2, Mode3, ScriptedPolicy, make_policy
+from .modes import POLICIES, Mode1, Mode2, Mode3, RandomPolicy, ScriptedPolicy, make_policy
 
-__all__ = ["POLICIES", "Mode1", "Mode2", "Mode3", "ScriptedPolicy", "make_policy"]
+__all__ = ["POLICIES", "Mode1", "Mode2", "Mode3", "RandomPolicy", "ScriptedPolicy", "make_policy"]

@@ -214,3 +214,21 @@ def make_policy(name: str, config=None, **kwargs) -> ScriptedPolicy:
         raise ValueError(f"unknown policy {name!r}: scripted policies are {sorted(POLICIES)}, or pass the "
                          "path of a Stable-Baselines3 .zip") from None
     return cls(config, **kwargs)
+
+
+class RandomPolicy:
+    """Uniform random actions in [-1, 1]^2 (the 0 of the normalised scores); seeded, so reproducible."""
+
+    name = "random"
+
+    def __init__(self, config=None, seed: int = 0):
+        self.config = make_config(config)
+        self.rng = np.random.default_rng(seed)
+
+    def reset_options(self) -> dict:
+        return {"theta0": self.config.termination.initial_theta}
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        obs = np.asarray(observation)
+        shape = (2,) if obs.ndim == 1 else (obs.shape[0], 2)
+        return self.rng.uniform(-1.0, 1.0, shape).astype(np.float32), state

@@ -92,7 +92,8 @@ def episode_streams(seed: int | None) -> tuple[np.random.Generator, np.random.Ge
 
 
 # columns of the per-frame output of _frame_post
-_O_REW, _O_TRACK, _O_NORMAL, _O_RATE, _O_LOSTPEN, _O_COST, _O_TERM, _O_TRUNC, _O_LOST, _O_FINITE, _O_N = range(11)
+_O_REW, _O_TRACK, _O_NORMAL, _O_RATE, _O_LOSTPEN, _O_EXCESS, _O_COST, _O_TERM, _O_TRUNC, _O_LOST, _O_FINITE, \
+    _O_N = range(12)
 
 
 @nb.njit(cache=True)
@@ -152,11 +153,11 @@ def _post_one(i, state, diag, a, prev_a, frame, max_frames, lost_distance, perio
     d = diag[i]
     s = state[i]
     da2 = (a[i, 0] - prev_a[i, 0]) ** 2 + (a[i, 1] - prev_a[i, 1]) ** 2
-    tr, nf, ra, cost = frame_terms(d[P.D_E2], d[P.D_N2], d[P.D_NEXC], da2, period, w)
+    tr, nf, ra, ex, cost = frame_terms(d[P.D_E2], d[P.D_N2], d[P.D_NEXC], da2, period, w)
     lost = abs(s[P.S_X] - s[P.S_XM]) > lost_distance
     # losing the MO ends the episode: charge the frames it would have run, so ending early never pays
     lp = -w[5] * (max_frames - frame[i]) if lost else 0.0
-    rew = tr + nf + ra + lp
+    rew = tr + nf + ra + lp + ex
     finite = np.isfinite(rew)
     for j in range(s.shape[0]):
         if not np.isfinite(s[j]):
@@ -184,6 +185,7 @@ def _post_one(i, state, diag, a, prev_a, frame, max_frames, lost_distance, perio
     o[_O_NORMAL] = nf
     o[_O_RATE] = ra
     o[_O_LOSTPEN] = lp
+    o[_O_EXCESS] = ex
     o[_O_COST] = cost
     o[_O_TERM] = 1.0 if (lost or not finite) else 0.0
     o[_O_TRUNC] = 1.0 if frame[i] >= max_frames else 0.0
@@ -218,6 +220,7 @@ INFO_COLUMNS = (
     ("reward/normal_force", "o", _O_NORMAL),
     ("reward/action_rate", "o", _O_RATE),
     ("reward/lost", "o", _O_LOSTPEN),
+    ("reward/excess", "o", _O_EXCESS),
     ("cost", "o", _O_COST),
     ("normal_force", "d", P.D_N),
     ("normal_force_max", "d", P.D_NMAX),

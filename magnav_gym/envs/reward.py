@@ -6,7 +6,8 @@ Per control frame of length T_c, with the integrals accumulated over the physics
     normal_force  = -w_N * (1/T_c) int (N / N_s)^2 dt              N_s = 1 uN (x force scale, Profile R)
     action_rate   = -w_u * |a_k - a_{k-1}|^2                       a in [-1, 1]^2
     lost          = -w_l * (K - k)   once, at the frame k where the MO is lost (K = frames per episode)
-    cost (info, not reward) = (1/T_c) int max(0, N - N_max) dt / N_s     N_max = 3 uN (paper T1)
+    excess        = -w_c * cost       a fixed-weight penalty on the safety cost (an exact penalty for N <= N_max)
+    cost (info)   = (1/T_c) int max(0, N - N_max) dt / N_s           N_max = 3 uN (paper T1)
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ import numpy as np
 
 from ..params import ParameterError
 
-TERMS = ("tracking", "normal_force", "action_rate", "lost")
+TERMS = ("tracking", "normal_force", "action_rate", "lost", "excess")
 
 
 def _f(default, unit, doc=""):
@@ -36,9 +37,11 @@ class RewardParams:
     normal_limit: float = _f(3e-6, "N", "N_max of the safety cost in Profile P (paper T1); x force scale")
     lost_weight: float = _f(0.0, "-", "w_l: per frame not run when the MO is lost (termination); with "
                             "negative rewards, 0 lets an agent end an episode early by losing the MO")
+    cost_weight: float = _f(0.0, "-", "w_c: weight of the safety cost in the reward (0: the cost is only "
+                            "reported in info, for constrained RL)")
 
     def validate(self) -> None:
-        for k in ("tracking_weight", "normal_weight", "action_rate_weight", "lost_weight"):
+        for k in ("tracking_weight", "normal_weight", "action_rate_weight", "lost_weight", "cost_weight"):
             v = getattr(self, k)
             if not (math.isfinite(v) and v >= 0):
                 raise ParameterError(f"reward.{k} = {v}: must be >= 0")
@@ -49,15 +52,16 @@ class RewardParams:
 
 
 def weights(p: RewardParams, force_scale: float) -> np.ndarray:
-    """(w_e, e_s, w_N, N_s, w_u, w_l) as the kernel takes them; N_s scaled by the profile's force scale."""
+    """(w_e, e_s, w_N, N_s, w_u, w_l, w_c) as the kernel takes them; N_s scaled by the profile's force scale."""
     return np.array([p.tracking_weight, p.error_scale, p.normal_weight, p.normal_scale * force_scale,
-                     p.action_rate_weight, p.lost_weight])
+                     p.action_rate_weight, p.lost_weight, p.cost_weight])
 
 
 @nb.njit(cache=True)
 def frame_terms(e2_int, n2_int, n_excess_int, da2, period, w):
-    """(tracking, normal_force, action_rate, cost) of one env for one frame (formulas above)."""
+    """(tracking, normal_force, action_rate, excess, cost) of one env for one frame (formulas above)."""
     tracking = -w[0] * e2_int / (period * w[1] * w[1])
     normal = -w[2] * n2_int / (period * w[3] * w[3])
     rate = -w[4] * da2
-    return tracking, normal, rate, n_excess_int / (period * w[3])
+    cost = n_excess_int / (period * w[3])
+    return tracking, normal, rate, -w[6] * cost, cost

@@ -17,9 +17,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import numpy as np
-
-from ..config import atomic_write_text, make_config, write_run_record
+from ..config import make_config, write_run_record
+from ..fileio import atomic_write_text, save_figure, save_npz
 from . import stats as S
 from .evaluate import load_policy, policy_env_config, summarize, summary_markdown
 from .reproduce import METRICS4, PAPER_TABLE4, UNIT, _fmt
@@ -90,12 +89,8 @@ def compare(policies=("mode1", "mode2", "mode3", "ppo"), trials: int = 500, seed
             a.tick_params(axis="x", labelrotation=30)
         fig.suptitle(setting.replace("_", " "))
         fig.tight_layout()
-        tmp = outdir / f".{setting}_boxplots.tmp.png"
-        fig.savefig(tmp, dpi=110)
-        plt.close(fig)
-        tmp.replace(outdir / f"{setting}_boxplots.png")
-        np.savez(outdir / f".{setting}.tmp.npz", **{f"{n}__{k}": metrics[n][k] for n in policies for k in metrics[n]})
-        (outdir / f".{setting}.tmp.npz").replace(outdir / f"{setting}.npz")
+        save_figure(fig, outdir / f"{setting}_boxplots.png")
+        save_npz(outdir / f"{setting}.npz", **{f"{n}__{k}": metrics[n][k] for n in policies for k in metrics[n]})
     atomic_write_text(outdir / "compare.md", "\n".join(md) + "\n")
     atomic_write_text(outdir / "compare.json", json.dumps(report, indent=2, default=float))
     write_run_record(outdir, base, {"seed": seed, "trial_seeds": seeds}, {"settings": SETTINGS})

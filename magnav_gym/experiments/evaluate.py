@@ -15,13 +15,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ..config import EnvConfig, atomic_write_text, make_config, to_dict, write_run_record
+from ..config import EnvConfig, make_config, to_dict, write_run_record
+from ..fileio import atomic_write_text
 from ..controllers import POLICIES, make_policy
-from ..metrics import KEYS, UNITS
+from ..metrics import DISPLAY, KEYS, UNITS
 from .rollout import rollout, trial_seeds
 
-DISPLAY = {"Er": (1e3, "mm"), "ErMax": (1e3, "mm"), "In": (1.0, "N^2 s"), "NMax": (1e6, "uN"),
-           "N_rms": (1e6, "uN"), "T_over": (1.0, "s"), "smoothness": (1.0, "-"), "T": (1.0, "s")}
 
 
 def shipped_policies() -> dict[str, Path]:

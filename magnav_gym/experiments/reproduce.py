@@ -26,16 +26,16 @@ from pathlib import Path
 
 import numpy as np
 
-from ..config import atomic_write_text, make_config, to_dict, versions, write_run_record
+from ..config import make_config, to_dict, versions, write_run_record
+from ..fileio import atomic_write_text, save_figure, save_npz
 from ..controllers import Mode3, make_policy
-from ..metrics import KEYS
+from ..metrics import DISPLAY, KEYS, fmt
 from . import stats as S
 from .rollout import rollout, trial_seeds
 
 MODES = ("mode1", "mode2", "mode3")
 METRICS4 = ("Er", "ErMax", "In", "NMax")
-UNIT = {"Er": (1e3, "mm"), "ErMax": (1e3, "mm"), "In": (1.0, "N^2 s"), "NMax": (1e6, "uN"),
-        "N_rms": (1e6, "uN")}
+UNIT = DISPLAY
 
 # The paper's printed values (Guerra et al. 2026), in SI. None where the value did not survive.
 PAPER_TABLE4 = {  # Sec. 3 simulation, Table 4 (MODEL.md C3, C4)
@@ -51,11 +51,7 @@ PAPER_TABLE5 = {  # Monte Carlo means (MODEL.md §3.5)
 PAPER_TABLE6_CHANGE = 0.01  # "maximum absolute variation ... below" (the value is lost; the issue reads 1 %)
 
 
-def _fmt(k: str, v: float | None) -> str:
-    if v is None or not np.isfinite(v):
-        return "n/a"
-    f, _ = UNIT[k]
-    return f"{v:.3e}" if k == "In" else f"{v * f:.3f}"
+_fmt = fmt
 
 
 def _rel(ours: float, paper: float | None) -> str:
@@ -73,12 +69,7 @@ class _Run:
         return (self.path / name).is_file()
 
     def save_npz(self, name: str, **arrays) -> None:
-        p = self.path / name
-        p.parent.mkdir(parents=True, exist_ok=True)
-        tmp = p.with_name(f".{p.name}.tmp")
-        with open(tmp, "wb") as fh:
-            np.savez(fh, **arrays)
-        tmp.replace(p)
+        save_npz(self.path / name, **arrays)
 
     def load_npz(self, name: str) -> dict:
         with np.load(self.path / name, allow_pickle=False) as z:
@@ -203,12 +194,8 @@ def _figures(run: _Run, t4: dict, mc: dict, pareto: dict, shear: dict, front: np
     made = []
 
     def save(fig, name):
-        p = run.path / name
-        tmp = p.with_name(f".{p.name}.tmp.png")
         fig.tight_layout()
-        fig.savefig(tmp, dpi=110)
-        plt.close(fig)
-        tmp.replace(p)
+        save_figure(fig, run.path / name)
         made.append(name)
 
     fig, ax = plt.subplots(3, 3, figsize=(13, 8), sharex=True)

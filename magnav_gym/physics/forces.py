@@ -154,12 +154,10 @@ def _cached_table(a, b, c, depth, y_offset, dx_step, dx_half, th_step) -> ForceT
         data = np.empty((n_th, n_dx, 2))
         _build_table(dxs, ths, -y_offset, depth, a, b, c, data)
         if path is not None:
-            try:  # write-then-rename: a crash never leaves a half-written table behind
-                path.parent.mkdir(parents=True, exist_ok=True)
-                tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-                with open(tmp, "wb") as fh:
-                    np.save(fh, data)
-                os.replace(tmp, path)
+            try:  # atomic: a crash never leaves a half-written table behind
+                from ..fileio import atomic_write
+
+                atomic_write(path, lambda fh: np.save(fh, data))
             except OSError:
                 pass  # read-only home: keep the table in memory only
     data.setflags(write=False)
