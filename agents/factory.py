@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-VECNORM_FILE = "vecnormalize.pkl"
+VECNORM_FILE = "vecnormalize.json"  # plain JSON (``save_normalization``); never a pickle
 
 
 def make_vec_env(n_envs: int, *, seed: int | None = 0, config=None, overrides: dict | None = None,
@@ -35,10 +35,7 @@ def make_vec_env(n_envs: int, *, seed: int | None = 0, config=None, overrides: d
         if not path.is_file():
             raise FileNotFoundError(f"normalisation statistics {str(path)!r} not found (saved as {VECNORM_FILE} "
                                     "beside the model by `magnav train`)")
-        venv = VecNormalize.load(str(path), venv)
-        venv.training = training
-        venv.norm_reward = venv.norm_reward and training
-        return venv
+        return restore_vecnormalize(venv, path, training)
     if normalize:
         kwargs = dict(normalize) if isinstance(normalize, dict) else {}
         kwargs.setdefault("gamma", gamma)
@@ -52,6 +49,7 @@ class NormalizedPolicy:
 
     def __init__(self, model, obs_rms=None, clip_obs: float = 10.0, epsilon: float = 1e-8):
         self.model = model
+        self.policy = getattr(model, "policy", model)
         self.obs_rms = obs_rms
         self.clip_obs = clip_obs
         self.epsilon = epsilon
@@ -69,31 +67,169 @@ class NormalizedPolicy:
                                   deterministic=deterministic)
 
 
-def vecnormalize_path(model_path: Path) -> Path | None:
-    """The statistics saved with a model: ``vecnormalize.pkl`` beside ``model.zip``, or SB3's checkpoint
-    naming ``<prefix>_vecnormalize_<n>_steps.pkl`` beside ``<prefix>_<n>_steps.zip``."""
+def save_normalization(venv, path: str | Path) -> Path:
+    """The observation statistics of a ``VecNormalize`` as plain JSON (mean, var, count, clip, epsilon), so
+    that loading them never runs code (``VecNormalize.save`` pickles the whole wrapper)."""
+    import json
+
+    from magnav_gym.fileio import atomic_write_text
+
+    rms, ret = venv.obs_rms, venv.ret_rms
+    data = {"format": "magnav-vecnormalize-1", "norm_obs": bool(venv.norm_obs), "clip_obs": float(venv.clip_obs),
+            "epsilon": float(venv.epsilon), "count": float(rms.count), "mean": np.asarray(rms.mean).tolist(),
+            "var": np.asarray(rms.var).tolist(),
+            # the rest only matters to continue training (``restore_vecnormalize``)
+            "norm_reward": bool(venv.norm_reward), "clip_reward": float(venv.clip_reward), "gamma": float(venv.gamma),
+            "ret_count": float(ret.count), "ret_mean": float(np.asarray(ret.mean)), "ret_var": float(np.asarray(ret.var))}
+    return atomic_write_text(path, json.dumps(data))
+
+
+def restore_vecnormalize(venv, path: str | Path, training: bool = True):
+    """A ``VecNormalize`` around ``venv`` with the statistics of ``save_normalization``'s JSON (no pickle)."""
+    import json
+
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    load_normalization(path)  # validates
+    d = json.loads(Path(path).read_text())
+    vn = VecNormalize(venv, training=training, norm_obs=d["norm_obs"], norm_reward=d["norm_reward"] and training,
+                      clip_obs=d["clip_obs"], clip_reward=d["clip_reward"], gamma=d["gamma"], epsilon=d["epsilon"])
+    vn.obs_rms.mean, vn.obs_rms.var, vn.obs_rms.count = (np.asarray(d["mean"]), np.asarray(d["var"]), d["count"])
+    vn.ret_rms.mean, vn.ret_rms.var, vn.ret_rms.count = (np.float64(d["ret_mean"]), np.float64(d["ret_var"]),
+                                                          d["ret_count"])
+    return vn
+
+
+class _Stats:
+    def __init__(self, mean, var):
+        self.mean, self.var = np.asarray(mean, dtype=np.float64), np.asarray(var, dtype=np.float64)
+
+
+def load_normalization(path: str | Path) -> tuple[_Stats | None, float, float]:
+    """(obs statistics or None, clip_obs, epsilon) from ``save_normalization``'s JSON."""
+    import json
+
+    p = Path(path)
+    try:
+        d = json.loads(p.read_text())
+        if d.get("format") != "magnav-vecnormalize-1":
+            raise ValueError(f"unknown format {d.get('format')!r}")
+        stats = _Stats(d["mean"], d["var"]) if d["norm_obs"] else None
+        if stats is not None and (stats.mean.shape != stats.var.shape or not np.all(np.isfinite(stats.var))):
+            raise ValueError("mean and var must be finite arrays of one shape")
+        return stats, float(d["clip_obs"]), float(d["epsilon"])
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ValueError(f"{p}: not a valid normalisation file ({exc}); it is written by `magnav train`") from None
+
+
+def vecnormalize_path(model_path: Path, suffix: str = ".json") -> Path | None:
+    """The statistics saved with a model: ``vecnormalize.json`` (or ``.pkl``) beside ``model.zip``, or SB3's
+    checkpoint naming ``<prefix>_vecnormalize_<n>_steps`` beside ``<prefix>_<n>_steps.zip``."""
     import re
 
-    beside = model_path.with_name(VECNORM_FILE)
+    beside = model_path.with_name("vecnormalize" + suffix)
     if beside.is_file():
         return beside
     m = re.fullmatch(r"(.*)_(\d+)_steps", model_path.stem)
     if m:
-        ck = model_path.with_name(f"{m.group(1)}_vecnormalize_{m.group(2)}_steps.pkl")
+        ck = model_path.with_name(f"{m.group(1)}_vecnormalize_{m.group(2)}_steps{suffix}")
         if ck.is_file():
             return ck
     return None
 
 
-def load_agent(path: str | Path) -> NormalizedPolicy:
-    """A PPO or SAC ``.zip`` (and ``vecnormalize.pkl`` beside it, if present) as a policy."""
+class UnsafeFileError(ValueError):
+    """A policy file needs code execution (pickle) to load; refused unless the caller opts in."""
+
+
+class WeightsPolicy:
+    """An SB3 PPO or SAC policy network rebuilt from a model zip without unpickling anything: the
+    architecture from the zip's plain-JSON ``policy_kwargs``, the weights through
+    ``torch.load(..., weights_only=True)``, the spaces from the env the policy is used in."""
+
+    def __init__(self, zip_path: str | Path, observation_space, action_space):
+        import io
+        import json
+        import zipfile
+
+        import torch
+
+        path = Path(zip_path)
+        try:
+            with zipfile.ZipFile(path) as zf:
+                data = json.loads(zf.read("data"))
+                weights = zf.read("policy.pth")
+        except (OSError, KeyError, ValueError, zipfile.BadZipFile) as exc:
+            raise ValueError(f"{path}: not a readable Stable-Baselines3 model ({exc})") from None
+        module = str((data.get("policy_class") or {}).get("__module__", ""))
+        if module.startswith("stable_baselines3.sac"):
+            from stable_baselines3.sac.policies import SACPolicy as cls
+            self.algo = "sac"
+        elif module == "stable_baselines3.common.policies" and "n_epochs" in data:
+            from stable_baselines3.common.policies import ActorCriticPolicy as cls
+            self.algo = "ppo"
+        else:
+            raise UnsafeFileError(f"{path}: policy class from {module or 'an unknown module'} is not a PPO or SAC "
+                                  "MlpPolicy; load it with allow_pickle=True (--allow-pickle) if you trust the file")
+        kwargs = data.get("policy_kwargs") or {}
+        if not isinstance(kwargs, dict) or ":serialized:" in kwargs or \
+                any(isinstance(v, dict) and ":serialized:" in v for v in kwargs.values()):
+            raise UnsafeFileError(f"{path}: policy_kwargs are pickled (custom classes); load it with "
+                                  "allow_pickle=True (--allow-pickle) if you trust the file")
+        if data.get("use_sde"):
+            raise UnsafeFileError(f"{path}: gSDE policies are not supported by the safe loader")
+        want = tuple(int(v) for v in (data.get("observation_space") or {}).get("_shape", ()))
+        if want != tuple(observation_space.shape):
+            raise ValueError(f"{path}: the policy takes observations of shape {want}, the env gives "
+                             f"{tuple(observation_space.shape)}: evaluate it in the env it was trained in")
+        self.policy = cls(observation_space, action_space, lambda _: 0.0, **kwargs)
+        state = torch.load(io.BytesIO(weights), map_location="cpu", weights_only=True)
+        self.policy.load_state_dict(state)
+        self.policy.set_training_mode(False)
+        self.observation_space, self.action_space = observation_space, action_space
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        return self.policy.predict(observation, state=state, episode_start=episode_start,
+                                   deterministic=deterministic)
+
+
+def load_agent(path: str | Path, config=None, *, allow_pickle: bool = False) -> NormalizedPolicy:
+    """A PPO or SAC ``.zip`` and the normalisation statistics beside it, as a policy.
+
+    By default nothing in the files is executed: the network is rebuilt from the zip's JSON and weights
+    (``WeightsPolicy``) and the statistics are read from ``vecnormalize.json``. ``config`` is the env the
+    policy runs in (its spaces; default: the env config beside the model). ``allow_pickle=True`` loads
+    with SB3's ``load`` (cloudpickle) and reads a ``vecnormalize.pkl``: a crafted file can run any code, so
+    only use it for files you trust."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"policy file {str(path)!r} not found")
+    if allow_pickle:
+        return _load_pickled(path)
+    from magnav_gym.envs.spaces import ObservationLayout, action_space
+
+    if config is None:
+        from magnav_gym.experiments.benchmark import learned_interface
+
+        config = learned_interface(path)
+    model = WeightsPolicy(path, ObservationLayout(config.observation).space(), action_space())
+    norm = vecnormalize_path(path, ".json")
+    if norm is not None:
+        stats, clip, eps = load_normalization(norm)
+        return NormalizedPolicy(model, stats, clip, eps)
+    pkl = vecnormalize_path(path, ".pkl")
+    if pkl is not None:
+        raise UnsafeFileError(f"{pkl} holds the observation statistics as a pickle, which can run code when "
+                              f"loaded; if you trust it, convert it once with `python -m magnav_agents.factory {pkl}` "
+                              "(writes vecnormalize.json beside it), or pass --allow-pickle")
+    return NormalizedPolicy(model)
+
+
+def _load_pickled(path: Path) -> NormalizedPolicy:
     import pickle
 
     from stable_baselines3 import PPO, SAC
 
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"policy file {str(path)!r} not found")
     errors = []
     model = None
     for cls in (PPO, SAC):
@@ -104,9 +240,31 @@ def load_agent(path: str | Path) -> NormalizedPolicy:
             errors.append(f"{cls.__name__}: {exc}")
     if model is None:
         raise ValueError(f"{path} is not a PPO or SAC model: " + "; ".join(errors))
-    norm = vecnormalize_path(path)
+    norm = vecnormalize_path(path, ".json")
     if norm is not None:
-        with open(norm, "rb") as fh:
-            vn = pickle.load(fh)
+        stats, clip, eps = load_normalization(norm)
+        return NormalizedPolicy(model, stats, clip, eps)
+    pkl = vecnormalize_path(path, ".pkl")
+    if pkl is not None:
+        with open(pkl, "rb") as fh:
+            vn = pickle.load(fh)  # noqa: S301 - the caller opted in (allow_pickle)
         return NormalizedPolicy(model, vn.obs_rms if vn.norm_obs else None, vn.clip_obs, vn.epsilon)
     return NormalizedPolicy(model)
+
+
+def convert_pickle(pkl: str | Path) -> Path:
+    """Convert a trusted SB3 ``vecnormalize*.pkl`` into the JSON beside it (this unpickles the file)."""
+    import pickle
+
+    p = Path(pkl)
+    with open(p, "rb") as fh:
+        vn = pickle.load(fh)  # noqa: S301 - explicit conversion of a file the user trusts
+    return save_normalization(vn, p.with_suffix(".json"))
+
+
+if __name__ == "__main__":
+    import sys
+
+    if len(sys.argv) != 2 or not sys.argv[1].endswith(".pkl"):
+        sys.exit("usage: python -m magnav_agents.factory PATH/vecnormalize.pkl   (unpickles it: trusted files only)")
+    print(convert_pickle(sys.argv[1]))

@@ -105,6 +105,9 @@ def main(argv: list[str] | None = None) -> int:
     e.add_argument("--episodes", type=int, default=100)
     e.add_argument("--seed", type=int, default=7)
     e.add_argument("--out", default=None, help="output folder (default results/eval-<policy>-<scenario>)")
+    e.add_argument("--allow-pickle", action="store_true",
+                   help="load SB3 zips and vecnormalize.pkl files with pickle: a crafted file can run any code; "
+                        "only for files you trust (default: weights and JSON statistics only)")
     rp = sub.add_parser("reproduce", help="regenerate the paper's Tables 2, 4, 5, 6 and Figures 6-10")
     rp.add_argument("--quick", action="store_true", help="reduced run (24 trials, coarse Pareto grid)")
     rp.add_argument("--resume", action="store_true", help="continue an interrupted run (--out or the latest)")
@@ -114,6 +117,7 @@ def main(argv: list[str] | None = None) -> int:
     t.add_argument("--algo", required=True, choices=["ppo", "sac"])
     t.add_argument("--timesteps", type=int, default=None, help="total env steps (default: the config's)")
     t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--seeds", default=None, help="several seeds, e.g. 0-4 or 0,2,5: one run each in --out/seed<k>")
     t.add_argument("--out", default=None, help="run folder (default runs/train/<algo>-seed<seed>)")
     t.add_argument("--config", default=None, help="rl_zoo3-format hyperparameter YAML")
     t.add_argument("--env-config", default=None, help="env YAML (as for gym.make(config=...))")
@@ -128,6 +132,17 @@ def main(argv: list[str] | None = None) -> int:
     c.add_argument("--seed", type=int, default=7)
     c.add_argument("--out", default=None, help="output folder (default results/compare)")
     c.add_argument("--config", default=None, help="base env YAML (default: the shipped policy's env)")
+    b = sub.add_parser("benchmark", help="every controller on the evaluation suite (configs/benchmark.yaml)")
+    b.add_argument("--quick", action="store_true", help="50 trials per task and a coarse mode-3 sweep")
+    b.add_argument("--trials", type=int, default=None, help="trials per task (default: the suite's, 500)")
+    b.add_argument("--tasks", default=None, help="comma-separated task names (default: all)")
+    b.add_argument("--learned", action="append", default=None, metavar="NAME=PATH",
+                   help="a learned recipe: a shipped recipe folder, a run folder or a glob of run folders "
+                        "(one per training seed), e.g. ppo=runs/train/ppo-seeds/seed*; repeatable "
+                        "(default: the shipped recipes)")
+    b.add_argument("--no-sweep", action="store_true", help="skip the mode-3 tuning sweep of the Er-NMax figure")
+    b.add_argument("--suite", default=None, help="suite file (default: the shipped configs/benchmark.yaml)")
+    b.add_argument("--out", default=None, help="output folder (default results/benchmark-<time>)")
     args = ap.parse_args(argv)
     from magnav_gym.config import ConfigError
     from magnav_gym.params import ParameterError
@@ -143,7 +158,8 @@ def main(argv: list[str] | None = None) -> int:
             if args.episodes < 1:
                 ap.error(f"--episodes {args.episodes}: need at least 1")
             out = args.out or f"results/eval-{Path(args.policy).stem}-{args.scenario}"
-            evaluate(args.policy, args.scenario, args.episodes, args.seed, out, args.config)
+            evaluate(args.policy, args.scenario, args.episodes, args.seed, out, args.config,
+                     allow_pickle=args.allow_pickle)
         elif args.cmd == "reproduce":
             from magnav_gym.experiments.reproduce import reproduce
 
@@ -155,10 +171,17 @@ def main(argv: list[str] | None = None) -> int:
 
             if args.timesteps is not None and args.timesteps < 1:
                 ap.error(f"--timesteps {args.timesteps}: must be >= 1")
-            train(args.algo, timesteps=args.timesteps, seed=args.seed, out=args.out, config=args.config,
-                  env_config=args.env_config,
-                  resume=args.resume, n_envs=args.n_envs, checkpoint_every=args.checkpoint_every,
-                  eval_every=args.eval_every, threads=args.threads)
+            kw = dict(timesteps=args.timesteps, config=args.config, env_config=args.env_config,
+                      n_envs=args.n_envs, checkpoint_every=args.checkpoint_every, eval_every=args.eval_every,
+                      threads=args.threads)
+            if args.seeds is not None:
+                from magnav_agents.train import parse_seeds, train_seeds
+
+                if args.resume:
+                    ap.error("--seeds continues an interrupted multi-seed run by itself; drop --resume")
+                train_seeds(args.algo, parse_seeds(args.seeds), out=args.out, **kw)
+            else:
+                train(args.algo, seed=args.seed, out=args.out, resume=args.resume, **kw)
         elif args.cmd == "compare":
             from magnav_gym.experiments.compare import compare
 
@@ -166,8 +189,26 @@ def main(argv: list[str] | None = None) -> int:
                 ap.error(f"--trials {args.trials}: need at least 2 for the statistics")
             compare(tuple(p for p in args.policies.split(",") if p), args.trials, args.seed, args.out,
                     config=args.config)
+        elif args.cmd == "benchmark":
+            from magnav_gym.experiments.benchmark import benchmark
+
+            learned = None
+            if args.learned:
+                learned = {}
+                for item in args.learned:
+                    name, sep, path = item.partition("=")
+                    if not sep or not name or not path:
+                        ap.error(f"--learned {item!r}: use NAME=PATH")
+                    learned[name] = path
+            if args.trials is not None and not 2 <= args.trials <= 100_000:
+                ap.error(f"--trials {args.trials}: need 2..100000")
+            benchmark(learned, suite=args.suite, tasks=args.tasks.split(",") if args.tasks else None,
+                      trials=args.trials, quick=args.quick, out=args.out, sweep=not args.no_sweep)
     except (ConfigError, ParameterError, ValueError, FileNotFoundError, FileExistsError) as exc:
-        print(f"magnav: error: {exc}", file=sys.stderr)
+        msg = str(exc)
+        if type(exc).__name__ == "UnsafeFileError" and "--allow-pickle" not in msg:
+            msg += " (pass --allow-pickle only if you trust the file)"
+        print(f"magnav: error: {msg}", file=sys.stderr)
         return 2
     return 0
 

@@ -49,14 +49,15 @@ def confs(tmp_path):
 def test_short_training_save_load_predict(algo, confs, tmp_path):
     out = train(algo, config=confs / f"{algo}.yaml", out=tmp_path / algo, env_overrides=SHORT,
                 checkpoint_every=128, eval_every=128, eval_episodes=2, progress=False, quiet=True)
-    for name in ("model.zip", "vecnormalize.pkl", "run.yaml", "train.json"):
+    for name in ("model.zip", "vecnormalize.json", "run.yaml", "train.json", "curve.csv"):
         assert (out / name).is_file()
+    assert not list(out.rglob("*.pkl"))  # nothing that needs unpickling
     rec = json.loads((out / "train.json").read_text())
     assert rec["total_timesteps"] >= 256 and rec["env_steps_per_s"] > 0
     assert list((out / "tb").rglob("events.out.tfevents*"))
     pol = load_agent(out / "model.zip")
     assert pol.obs_rms is not None  # the statistics came with the model
-    venv = make_vec_env(2, seed=3, overrides=SHORT, norm_path=out / "vecnormalize.pkl", training=False)
+    venv = make_vec_env(2, seed=3, overrides=SHORT, norm_path=out / "vecnormalize.json", training=False)
     obs_norm = venv.reset()
     raw = venv.get_original_obs()
     a_direct, _ = pol.model.predict(obs_norm, deterministic=True)
@@ -75,7 +76,7 @@ def test_resume_continues_from_last_checkpoint(confs, tmp_path):
     rec = json.loads((out / "train.json").read_text())
     assert rec["resumed"] and rec["total_timesteps"] == 384  # no steps lost or redone
     assert (out / "checkpoints" / "ckpt_384_steps.zip").is_file()
-    assert (out / "checkpoints" / "ckpt_vecnormalize_384_steps.pkl").is_file()
+    assert (out / "checkpoints" / "ckpt_vecnormalize_384_steps.json").is_file()
 
 
 def test_training_errors(confs, tmp_path):
@@ -88,7 +89,7 @@ def test_training_errors(confs, tmp_path):
     with pytest.raises(FileNotFoundError, match="no checkpoint"):
         train("ppo", config=confs / "ppo.yaml", out=tmp_path / "none", resume=True, quiet=True, progress=False)
     with pytest.raises(FileNotFoundError, match="not found"):
-        make_vec_env(1, norm_path=tmp_path / "missing.pkl")
+        make_vec_env(1, norm_path=tmp_path / "missing.json")
 
 
 def test_shipped_hyperparameter_files_are_valid():

@@ -168,7 +168,7 @@ class Controller:
             return RandomPolicy(task.config, seed=rng_seed)
         from magnav_agents.factory import load_agent
 
-        return load_agent(self.path)
+        return load_agent(self.path, task_env(task.config, self.interface()))
 
 
 def learned_interface(model_path: Path) -> EnvConfig:
@@ -220,3 +220,328 @@ def recipe_seeds(name: str, spec: str | Path) -> list[Controller]:
             seed = int(m.group(1)) if m else k
         out.append(Controller(name, "learned", seed, model, shipped=seed == shipped_seed))
     return out
+
+
+# ------------------------------------------------------------------------------------------ the run
+SCRIPTED = ("mode1", "mode2", "mode3")
+GOAL_METRICS = ("Er", "NMax")
+TABLE_METRICS = ("Er", "ErMax", "In", "NMax")
+GOAL_P, GOAL_DELTA, GOAL_POI = 0.01, 0.5, 0.9
+
+
+def shipped_recipes() -> dict[str, Path]:
+    """Learned recipes shipped with multi-seed provenance (``agents/policies/<name>/recipe.json``)."""
+    try:
+        import magnav_agents
+    except ImportError:
+        return {}
+    root = Path(magnav_agents.__file__).parent / "policies"
+    return {p.parent.name: p.parent for p in sorted(root.glob("*/recipe.json"))}
+
+
+def _sweep_grid(quick: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Mode 3 tunings of the paper's Figure 9: N* in linspace(0.3, 3.0, 25) uN x K_F in logspace(0.05, 5, 12)."""
+    import math
+
+    n_star = np.linspace(0.3e-6, 3.0e-6, 5 if quick else 25)
+    k_f = np.logspace(math.log10(0.05), math.log10(5.0), 3 if quick else 12)
+    ns, kf = (a.ravel() for a in np.meshgrid(n_star, k_f, indexing="ij"))
+    return ns, kf
+
+
+def mode3_sweep(task: Task, seeds: list[int], quick: bool = False, progress: bool = False) -> dict[str, np.ndarray]:
+    """Mean Er and NMax of every Figure-9 tuning of mode 3 over ``seeds`` (one batched rollout)."""
+    from ..controllers import Mode3
+
+    ns, kf = _sweep_grid(quick)
+    k = len(seeds)
+    pol = Mode3(task.config, n_star=np.repeat(ns, k), k_f=np.repeat(kf, k))
+    r = rollout(pol, task.config, list(seeds) * len(ns), progress=progress, desc=f"{task.name} sweep")
+    shape = (len(ns), k)
+    return {"n_star": ns, "k_f": kf, **{m: np.asarray(r.metrics[m]).reshape(shape).mean(axis=1)
+                                       for m in ("Er", "NMax")}}
+
+
+def benchmark(learned: dict[str, str | Path] | None = None, *, scripted=SCRIPTED, suite: str | Path | None = None,
+              tasks: list[str] | None = None, trials: int | None = None, quick: bool = False,
+              out: str | Path | None = None, sweep: bool = True, progress: bool = True,
+              quiet: bool = False) -> Path:
+    """Run every controller on every task of the suite and write the report (see the module docstring).
+
+    learned: recipe name -> a shipped recipe folder, a run folder, or a glob of run folders (one per
+    training seed); default: the shipped recipes. ``quick``: 50 trials per task and a coarse sweep."""
+    import datetime as dt
+    import json
+    import time
+
+    from ..config import versions, write_run_record
+    from ..fileio import atomic_write_text, save_npz
+    from . import stats as S
+
+    t_start = time.perf_counter()
+    su = load_suite(suite)
+    chosen = [su.task(t) for t in tasks] if tasks else list(su.tasks)
+    n = trials or (50 if quick else su.trials)
+    if not 2 <= n <= 100_000:
+        raise ValueError(f"trials = {n}: need 2..100000")
+    seeds = suite_seeds(su, n)
+    recipes = {k: recipe_seeds(k, v) for k, v in (learned if learned is not None else shipped_recipes()).items()}
+    controllers = [Controller(m, "scripted") for m in scripted] + [Controller("random", "random")]
+    for seeds_of in recipes.values():
+        controllers += seeds_of
+    stamp = dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    outdir = Path(out) if out else Path("results") / f"benchmark-{stamp}{'-quick' if quick else ''}"
+    if outdir.exists() and any(outdir.iterdir()):
+        raise FileExistsError(f"{outdir} exists and is not empty: pass another --out (nothing is overwritten)")
+    outdir.mkdir(parents=True, exist_ok=True)
+
+    results: dict[str, dict[str, dict[str, np.ndarray]]] = {}  # task -> controller label -> metrics
+    sweeps: dict[str, dict[str, np.ndarray]] = {}
+    for task in chosen:
+        res = {}
+        for c in controllers:
+            res[c.label] = run_controller(c.make(task, rng_seed=su.seed), task, seeds, interface=c.interface(),
+                                          progress=progress, desc=f"{task.name} {c.label}")
+        results[task.name] = res
+        save_npz(outdir / "data" / f"{task.name}.npz", seeds=np.array(seeds, dtype=np.int64),
+                 **{f"{lab}::{k}": v for lab, m in res.items() for k, v in m.items()})
+        if sweep:
+            sweeps[task.name] = mode3_sweep(task, seeds[: (5 if quick else 20)], quick, progress)
+            save_npz(outdir / "data" / f"{task.name}_sweep.npz", **sweeps[task.name])
+
+    # ---- tidy table
+    lines = ["controller,training_seed,shipped,task,split,trial,trial_seed,terminated," + ",".join(KEYS)]
+    for task in chosen:
+        for c in controllers:
+            m = results[task.name][c.label]
+            for i, s in enumerate(seeds):
+                vals = ",".join(repr(float(m[k][i])) for k in KEYS)
+                lines.append(f"{c.name},{'' if c.seed is None else c.seed},{int(c.shipped)},{task.name},{task.split},"
+                             f"{i},{s},{int(m['terminated'][i])},{vals}")
+    atomic_write_text(outdir / "results.csv", "\n".join(lines) + "\n")
+
+    # ---- statistics per task: Table 2's tests over the scripted modes and each recipe's shipped seed
+    shipped = {name: next((c for c in cs if c.shipped), cs[len(cs) // 2]) for name, cs in recipes.items()}
+    per_task, goals = {}, []
+    for task in chosen:
+        res = results[task.name]
+        groups = {m: m for m in scripted} | {name: c.label for name, c in shipped.items()}
+        tests = S.comparison_table({k: {g: _finite(res[lab][k]) for g, lab in groups.items()}
+                                    for k in TABLE_METRICS})
+        summary = {g: {k: _mean_sd(res[lab][k]) for k in TABLE_METRICS} | {"lost": int(res[lab]["terminated"].sum())}
+                   for g, lab in groups.items()}
+        across = {name: {k: _seed_ci([res[c.label][k] for c in cs]) for k in TABLE_METRICS}
+                  for name, cs in recipes.items()}
+        per_task[task.name] = {"split": task.split, "summary": summary, "tests": tests, "across_seeds": across}
+        for name in shipped:
+            if "mode3" not in groups:
+                continue
+            row = {"recipe": name, "task": task.name, "lost": summary[name]["lost"]}
+            ok = row["lost"] == 0
+            for k in GOAL_METRICS:
+                pair = _pair(tests, k, "mode3", name)
+                delta = pair["cliffs_delta"] if pair["a"] == "mode3" else -pair["cliffs_delta"]  # > 0: learned lower
+                row[k] = {"p_holm": pair["p_holm"], "delta": delta}
+                ok = ok and pair["p_holm"] < GOAL_P and delta >= GOAL_DELTA
+            row["met"] = bool(ok)
+            goals.append(row)
+
+    # ---- aggregates across seeds and tasks (random = 0, mode 3 = 100)
+    from .aggregate import iqm, normalized_score, probability_of_improvement, stratified_bootstrap_ci
+
+    agg = {}
+    for name, cs in recipes.items():
+        agg[name] = {}
+        for k in GOAL_METRICS:
+            sc = np.array([[np.nanmean(normalized_score(results[t.name][c.label][k],
+                                                        np.nanmean(results[t.name]["random"][k]),
+                                                        np.nanmean(results[t.name]["mode3"][k])))
+                            for t in chosen] for c in cs])
+            est, lo, hi = stratified_bootstrap_ci(sc, iqm, reps=2000, seed=su.seed)
+            poi = probability_of_improvement([[_finite(results[t.name][c.label][k]) for t in chosen] for c in cs],
+                                             [_finite(results[t.name]["mode3"][k]) for t in chosen],
+                                             reps=2000, seed=su.seed)
+            agg[name][k] = {"iqm": est, "iqm_ci": [lo, hi], "poi": poi[0], "poi_ci": [poi[1], poi[2]],
+                            "scores": sc.tolist()}
+    # ---- figures
+    figs = _figures(outdir, chosen, results, sweeps, recipes, scripted)
+    report = {"suite": str(su.path), "trials": n, "seed": su.seed, "quick": quick,
+              "tasks": {t.name: {"split": t.split, "config": str(t.path)} for t in chosen},
+              "controllers": [c.label for c in controllers], "per_task": per_task, "goals": goals,
+              "aggregate": agg, "figures": figs, "wall_seconds": time.perf_counter() - t_start,
+              "versions": versions()}
+    atomic_write_text(outdir / "report.json", json.dumps(report, indent=2, default=_jsonable))
+    md = _report_md(report, chosen, recipes)
+    atomic_write_text(outdir / "report.md", md)
+    write_run_record(outdir, chosen[0].config, {"suite_seed": su.seed, "trials": n, "trial_seeds": seeds},
+                     {"suite": str(su.path), "tasks": [t.name for t in chosen],
+                      "learned": {k: [str(c.path) for c in cs] for k, cs in recipes.items()}})
+    if not quiet:
+        print(md)
+        print(f"wrote {outdir}/report.md, report.json, results.csv, {', '.join(figs)}")
+    return outdir
+
+
+def _finite(v) -> np.ndarray:
+    v = np.asarray(v, dtype=float)
+    return v[np.isfinite(v)]
+
+
+def _mean_sd(v) -> list[float]:
+    f = _finite(v)
+    return [float(f.mean()), float(f.std(ddof=1)) if f.size > 1 else 0.0]
+
+
+def _seed_ci(per_seed_values) -> list[float]:
+    from .aggregate import mean_ci
+
+    return list(mean_ci([float(np.nanmean(v)) for v in per_seed_values]))
+
+
+def _pair(tests: list[dict], metric: str, a: str, b: str) -> dict:
+    t = next(t for t in tests if t["metric"] == metric)
+    return next(p for p in t["pairs"] if {p["a"], p["b"]} == {a, b})
+
+
+def _jsonable(o):
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    return str(o)
+
+
+CURVE_TAGS = (("eval/Er", "Er (mm), training-time evaluation", 1e3), ("eval/NMax", "NMax (uN)", 1e6),
+              ("rollout/ep_rew_mean", "episode return", 1.0))
+
+
+def learning_curve(model_path: Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """tag -> (steps, values) of a training run: ``curve.csv`` beside the model, else its TensorBoard logs."""
+    folder = Path(model_path).parent
+    csv = folder / "curve.csv"
+    if csv.is_file():
+        data = np.genfromtxt(csv, delimiter=",", names=True, dtype=float)
+        out = {}
+        for tag, _, _ in CURVE_TAGS:
+            col = tag.replace("/", "_")
+            if col in data.dtype.names:
+                ok = np.isfinite(data[col])
+                out[tag] = (data["step"][ok], data[col][ok])
+        return out
+    try:
+        from magnav_agents.curves import read_scalars
+    except ImportError:
+        return {}
+    try:
+        sc = read_scalars(folder)
+    except Exception:  # noqa: BLE001 - no or unreadable logs: no curve
+        return {}
+    return {tag: (np.array([s for s, _ in sc[tag]], float), np.array([v for _, v in sc[tag]], float))
+            for tag, _, _ in CURVE_TAGS if tag in sc}
+
+
+def _figures(outdir: Path, tasks, results, sweeps, recipes, scripted) -> list[str]:
+    import math
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ..fileio import save_figure
+
+    made = []
+    cols = min(4, len(tasks))
+    rows = math.ceil(len(tasks) / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.6 * rows), squeeze=False)
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    marks = {"mode1": "s", "mode2": "^", "mode3": "*"}
+    for ax, task in zip(axes.ravel(), tasks):
+        res = results[task.name]
+        if task.name in sweeps:
+            sw = sweeps[task.name]
+            ax.scatter(sw["Er"] * 1e3, sw["NMax"] * 1e6, s=6, c="0.75", label="mode 3 tunings (Fig. 9)")
+        for m in scripted:
+            ax.scatter(np.nanmean(res[m]["Er"]) * 1e3, np.nanmean(res[m]["NMax"]) * 1e6, marker=marks.get(m, "o"),
+                       s=90 if m == "mode3" else 50, c="k", label=m, zorder=3)
+        for j, (name, cs) in enumerate(recipes.items()):
+            er = [np.nanmean(res[c.label]["Er"]) * 1e3 for c in cs]
+            nm = [np.nanmean(res[c.label]["NMax"]) * 1e6 for c in cs]
+            edge = ["k" if c.shipped else "none" for c in cs]
+            ax.scatter(er, nm, s=36, c=colors[j % len(colors)], edgecolors=edge, label=f"{name} (seeds)", zorder=4)
+        ax.set_title(f"{task.name} ({task.split})", fontsize=10)
+        ax.set_xscale("log")
+        ax.set_xlabel("Er (mm)")
+        ax.set_ylabel("NMax (uN)")
+        lo = min(np.nanmean(res[m]["NMax"]) for m in res if m != "random") * 1e6
+        ax.set_ylim(max(0.0, lo - 0.3), min(3.2, lo + 2.0))
+    for ax in axes.ravel()[len(tasks):]:
+        ax.axis("off")
+    axes.ravel()[0].legend(fontsize=7, loc="upper right")
+    fig.suptitle("Er-NMax plane per task: lower left is better (black edge: the shipped seed)")
+    fig.tight_layout()
+    save_figure(fig, outdir / "er_nmax.png")
+    made.append("er_nmax.png")
+
+    curves = {name: [learning_curve(c.path) for c in cs] for name, cs in recipes.items()}
+    if any(any(cv) for cvs in curves.values() for cv in cvs):
+        fig, axes = plt.subplots(1, len(CURVE_TAGS), figsize=(5 * len(CURVE_TAGS), 3.6))
+        for ax, (tag, label, f) in zip(axes, CURVE_TAGS):
+            for j, (name, cvs) in enumerate(curves.items()):
+                runs = [cv[tag] for cv in cvs if tag in cv and len(cv[tag][0])]
+                if not runs:
+                    continue
+                grid = np.unique(np.concatenate([r[0] for r in runs]))
+                vals = np.array([np.interp(grid, s, v, left=np.nan, right=np.nan) for s, v in runs]) * f
+                c = colors[j % len(colors)]
+                ax.plot(grid, np.nanmedian(vals, axis=0), color=c, label=f"{name}: median of {len(runs)} seeds")
+                ax.fill_between(grid, np.nanmin(vals, axis=0), np.nanmax(vals, axis=0), color=c, alpha=0.2)
+            ax.set_xlabel("env steps")
+            ax.set_ylabel(label)
+        axes[0].legend(fontsize=8)
+        fig.suptitle("Learning curves across training seeds (band: min-max)")
+        fig.tight_layout()
+        save_figure(fig, outdir / "learning_curves.png")
+        made.append("learning_curves.png")
+    return made
+
+
+def _report_md(report: dict, tasks, recipes) -> str:
+    from ..metrics import DISPLAY, fmt
+
+    md = [f"# magnav benchmark{' (quick)' if report['quick'] else ''}", "",
+          f"{report['trials']} trials per task, seed {report['seed']} (suite {report['suite']}); every controller "
+          "on the same sampled plants, references and camera noise. Learned recipes: "
+          + (", ".join(f"{k} ({len(v)} training seeds)" for k, v in recipes.items()) or "none") + ".", "",
+          "## Tasks", "", "| task | split | config |", "|---|---|---|"]
+    md += [f"| {t.name} | {t.split} | {Path(report['tasks'][t.name]['config']).name} |" for t in tasks]
+    if report["goals"]:
+        md += ["", f"## Goal: the shipped seed beats mode 3 on Er and NMax (Holm p < {GOAL_P}, Cliff's delta >= "
+               f"{GOAL_DELTA}, no MO lost)", "", "| recipe | task | Er p_holm | Er delta | NMax p_holm | NMax delta | "
+               "lost | met |", "|---|---|---|---|---|---|---|---|"]
+        for g in report["goals"]:
+            md.append(f"| {g['recipe']} | {g['task']} | {g['Er']['p_holm']:.1e} | {g['Er']['delta']:+.2f} | "
+                      f"{g['NMax']['p_holm']:.1e} | {g['NMax']['delta']:+.2f} | {g['lost']} | "
+                      f"{'yes' if g['met'] else '**no**'} |")
+    if report["aggregate"]:
+        md += ["", "## Aggregate over tasks and training seeds (random policy = 0, mode 3 = 100)", "",
+               "| recipe | metric | IQM of normalised score [95 % CI] | P(improvement over mode 3) [95 % CI] |",
+               "|---|---|---|---|"]
+        for name, a in report["aggregate"].items():
+            for k, v in a.items():
+                md.append(f"| {name} | {k} | {v['iqm']:.1f} [{v['iqm_ci'][0]:.1f}, {v['iqm_ci'][1]:.1f}] | "
+                          f"{v['poi']:.3f} [{v['poi_ci'][0]:.3f}, {v['poi_ci'][1]:.3f}] |")
+    for t in tasks:
+        pt = report["per_task"][t.name]
+        md += ["", f"## {t.name} ({t.split})", "", "| controller | " + " | ".join(
+            f"{k} ({DISPLAY[k][1]})" for k in TABLE_METRICS) + " | lost |", "|---" * (len(TABLE_METRICS) + 2) + "|"]
+        for g, s in pt["summary"].items():
+            md.append(f"| {g} | " + " | ".join(f"{fmt(k, s[k][0])} ± {fmt(k, s[k][1])}" for k in TABLE_METRICS)
+                      + f" | {s['lost']} |")
+        for name, a in pt["across_seeds"].items():
+            md.append(f"| {name}, mean of seeds [95 % CI] | " + " | ".join(
+                f"{fmt(k, a[k][0])} [{fmt(k, a[k][1])}, {fmt(k, a[k][2])}]" for k in TABLE_METRICS) + " | |")
+        from .stats import to_markdown
+
+        md += ["", to_markdown(pt["tests"])]
+    return "\n".join(md) + "\n"

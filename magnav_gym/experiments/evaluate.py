@@ -33,21 +33,34 @@ def shipped_policies() -> dict[str, Path]:
     return {p.parent.name: p for p in sorted(root.glob("*/model.zip"))}
 
 
-def policy_env_config(name_or_path: str) -> Path | None:
-    """The env a shipped policy was trained in (``env.yaml`` beside its model), if it has one."""
-    p = shipped_policies().get(name_or_path)
-    if p is not None and (p.parent / "env.yaml").is_file():
+def policy_env_config(name_or_path: str):
+    """The env a learned policy was trained in, if known: ``env.yaml`` beside its model (shipped policies),
+    else the resolved config in ``run.yaml`` beside it (``magnav train`` runs). None for scripted names."""
+    p = shipped_policies().get(name_or_path, Path(name_or_path))
+    if p.is_dir():
+        p = p / "model.zip"
+    if p.suffix != ".zip" or not p.is_file():
+        return None
+    if (p.parent / "env.yaml").is_file():
         return p.parent / "env.yaml"
-    return None
+    try:
+        from .benchmark import learned_interface
+
+        return learned_interface(p)
+    except FileNotFoundError:
+        return None
 
 
-def load_policy(name_or_path: str, config: EnvConfig):
+def load_policy(name_or_path: str, config: EnvConfig, allow_pickle: bool = False):
     """A scripted policy by name, a shipped policy by name, or an SB3 model from a ``.zip`` path (with
-    the ``vecnormalize.pkl`` saved beside it applied to the observations)."""
+    the normalisation statistics saved beside it applied to the observations). Nothing in the files is
+    executed unless ``allow_pickle`` (see ``magnav_agents.factory.load_agent``)."""
     if name_or_path in POLICIES:
         return make_policy(name_or_path, config)
     shipped = shipped_policies()
     path = shipped.get(name_or_path, Path(name_or_path))
+    if path.is_dir() and (path / "model.zip").is_file():
+        path = path / "model.zip"
     if path.suffix != ".zip":
         raise ValueError(f"unknown policy {name_or_path!r}: use one of {sorted(POLICIES) + sorted(shipped)} "
                          "or the path of a Stable-Baselines3 .zip")
@@ -57,7 +70,7 @@ def load_policy(name_or_path: str, config: EnvConfig):
     from magnav_agents.factory import load_agent
 
     _check_trained_config(path, config)
-    return load_agent(path)
+    return load_agent(path, config, allow_pickle=allow_pickle)
 
 
 def _check_trained_config(path: Path, config: EnvConfig) -> None:
@@ -133,15 +146,16 @@ def trials_csv(r) -> str:
 
 
 def evaluate(policy: str, scenario: str = "mc", episodes: int = 100, seed: int = 7, out: str | None = None,
-             config=None, overrides: dict | None = None, progress: bool = True, quiet: bool = False) -> dict:
+             config=None, overrides: dict | None = None, progress: bool = True, quiet: bool = False,
+             allow_pickle: bool = False) -> dict:
     if episodes < 1:
         raise ValueError(f"episodes = {episodes}: need at least 1")
-    if config is None:  # a shipped learned policy brings the env it was trained in
+    if config is None:  # a learned policy brings the env it was trained in
         config = policy_env_config(policy)
         cfg = make_config(config, scenario_name=scenario, overrides=overrides)
     else:
         cfg = make_config(config, overrides=overrides)
-    pol = load_policy(policy, cfg)
+    pol = load_policy(policy, cfg, allow_pickle=allow_pickle)
     seeds = trial_seeds(seed, episodes)
     r = rollout(pol, cfg, seeds, progress=progress, desc=policy)
     summary = summarize(r.metrics)

@@ -1,0 +1,89 @@
+"""Ship a multi-seed training recipe as a shipped policy: ``python -m magnav_agents.ship RUN_DIR NAME``.
+
+RUN_DIR is the output of ``magnav train --seeds ...`` (``recipe.json`` and ``seed<k>/``). For every seed the
+inference files are copied to ``agents/policies/NAME/seeds/seed<k>/``: ``model.zip`` (weights; loaded without
+unpickling), ``vecnormalize.json``, ``env.yaml`` (the resolved training env), ``run.yaml`` (versions,
+command line), ``train.json`` (timing) and ``curve.csv`` (training-time evaluations).
+
+The shipped seed is the median one, chosen before any benchmark is run and on the training distribution
+only: each seed runs 100 episodes of its own training env on seeds that neither training (12345) nor the
+benchmark (7) use, scored by the mean reward per step without the action-rate term,
+-(Er / e_s)^2 - w_N (N_rms / N_s)^2; the seed with the median score is copied to the top of the folder
+(what ``--policy NAME`` loads). ``recipe.json`` records every seed, its score and the choice.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+SELECTION_SEED = 2024
+SELECTION_EPISODES = 100
+FILES = ("model.zip", "vecnormalize.json", "run.yaml", "train.json", "curve.csv")
+
+
+def selection_score(model: Path, episodes: int = SELECTION_EPISODES) -> float:
+    from magnav_gym.config import make_config
+    from magnav_gym.experiments.rollout import rollout, trial_seeds
+
+    from .factory import load_agent
+
+    rec = yaml.safe_load((model.parent / "run.yaml").read_text())
+    cfg = make_config(rec["config"])
+    r = rollout(load_agent(model, cfg), cfg, trial_seeds(SELECTION_SEED, episodes))
+    w = cfg.reward
+    per_step = (r.metrics["Er"] / w.error_scale) ** 2 * w.tracking_weight + \
+        w.normal_weight * (r.metrics["N_rms"] / w.normal_scale) ** 2
+    return -float(np.mean(per_step))
+
+
+def ship(run_dir: str | Path, name: str, dest: str | Path | None = None) -> Path:
+    run = Path(run_dir)
+    rec = json.loads((run / "recipe.json").read_text())
+    root = Path(dest) if dest else Path(__file__).resolve().parent / "policies" / name
+    scores = {}
+    for s in rec["seeds"]:
+        src = run / f"seed{s}"
+        dst = root / "seeds" / f"seed{s}"
+        dst.mkdir(parents=True, exist_ok=True)
+        for f in FILES:
+            if not (src / f).is_file():
+                raise FileNotFoundError(f"{src / f} missing: was seed {s} trained to the end?")
+            shutil.copy2(src / f, dst / f)
+        cfg = yaml.safe_load((src / "run.yaml").read_text())["config"]
+        (dst / "env.yaml").write_text("# The resolved env this seed was trained in (magnav train wrote it to "
+                                      "run.yaml).\n" + yaml.safe_dump(cfg, sort_keys=False))
+        scores[s] = selection_score(dst / "model.zip")
+        print(f"seed {s}: selection score {scores[s]:.4f}")
+    order = sorted(scores, key=lambda k: scores[k])
+    median = order[(len(order) - 1) // 2]  # the lower median for an even count
+    for f in FILES + ("env.yaml",):
+        shutil.copy2(root / "seeds" / f"seed{median}" / f, root / f)
+    out = {"name": name, "algo": rec["algo"], "seeds": rec["seeds"], "shipped_seed": median,
+           "selection": {"rule": "median of the seeds' selection scores (agents/ship.py)",
+                         "episodes": SELECTION_EPISODES, "trial_seed": SELECTION_SEED,
+                         "scores": {str(k): v for k, v in scores.items()}},
+           "training": {k: rec.get(k) for k in ("config", "env_config", "timesteps", "wall_seconds_per_seed")}}
+    (root / "recipe.json").write_text(json.dumps(out, indent=2) + "\n")
+    print(f"shipped {name}: median seed {median} -> {root}")
+    return root
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("run_dir", help="output folder of `magnav train --seeds ...`")
+    ap.add_argument("name", help="policy name (folder under agents/policies/)")
+    ap.add_argument("--dest", default=None, help="destination folder (default agents/policies/NAME)")
+    args = ap.parse_args(argv)
+    ship(args.run_dir, args.name, args.dest)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,107 @@
+"""The evaluation suite: tasks and their declared split, same plants and noise for every controller, and
+an end-to-end ``magnav benchmark`` run with a (tiny) learned recipe of two training seeds."""
+
+from __future__ import annotations
+
+import csv
+
+import numpy as np
+import pytest
+
+from magnav_gym.config import make_config
+from magnav_gym.experiments.benchmark import (check_split, config_root, load_suite, run_controller, suite_seeds,
+                                              task_env)
+from magnav_gym.scenarios import TEST_FAMILIES, TRAIN_FAMILIES
+
+
+def test_suite_declares_the_required_tasks_and_splits():
+    su = load_suite()
+    names = {t.name: t for t in su.tasks}
+    assert su.seed == 7 and su.trials == 500
+    for need in ("monte_carlo", "table4", "bench", "robustness"):
+        assert need in names
+    assert names["bench"].config.scenario.horizon == pytest.approx(20.3)
+    assert names["table4"].config.scenario.amplitude == -0.03 and names["table4"].config.scenario.omega == 1.26
+    test_fams = {f for t in su.tasks if t.split == "test" and t.config.scenario.kind == "family"
+                 for f in t.config.scenario.families}
+    assert len(test_fams) >= 3 and test_fams <= set(TEST_FAMILIES)
+    rob = names["robustness"].config
+    assert rob.plant.sensor.position_noise == 1e-4 and rob.plant.sensor.latency_frames == 1
+    assert {p.sigma for p in rob.randomization.perturbations} == {0.3}
+
+
+def test_training_config_never_draws_a_test_family():
+    su = load_suite()
+    train_cfg = make_config(config_root() / "env" / "train_general.yaml")
+    assert set(train_cfg.scenario.families) == set(TRAIN_FAMILIES)
+    assert check_split(su, train_cfg) == []
+    leaky = make_config(train_cfg, overrides={"scenario.families": ["sine", "chirp"]})
+    assert any("chirp" in p for p in check_split(su, leaky))
+
+
+def test_every_interface_faces_the_same_plants_references_and_noise():
+    from magnav_gym.envs.vector_env import MagNavVectorEnv
+
+    su = load_suite()
+    learned_iface = make_config(config_root() / "env" / "train_general.yaml")
+    for name in ("chirp", "robustness"):
+        task = su.task(name)
+        seeds = suite_seeds(su, 6)
+        cores = []
+        for iface in (None, learned_iface):
+            venv = MagNavVectorEnv(6, task_env(task.config, iface))
+            venv.reset(seed=seeds)
+            cores.append(venv.core)
+        a, b = cores
+        assert a.perturbation == b.perturbation
+        np.testing.assert_array_equal(a.packed, b.packed)  # the same sampled plants
+        np.testing.assert_array_equal(a.reference, b.reference)  # the same references
+        np.testing.assert_array_equal(a._noise.block, b._noise.block)  # the same camera noise
+        np.testing.assert_array_equal(a._sigma, b._sigma)
+        np.testing.assert_array_equal(a._lat, b._lat)
+        assert b.config.observation == learned_iface.observation and b.config.action == learned_iface.action
+
+
+class _Zero:
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        return np.zeros((len(obs), 2), np.float32), state
+
+
+def test_run_controller_is_batch_independent():
+    su = load_suite()
+    task = su.task("transit")
+    seeds = suite_seeds(su, 8)
+    from magnav_gym.controllers import make_policy
+
+    whole = run_controller(make_policy("mode3", task.config), task, seeds)
+    part = run_controller(make_policy("mode3", task.config), task, seeds[5:])
+    for k in ("Er", "NMax", "In"):
+        np.testing.assert_array_equal(whole[k][5:], part[k])
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")
+def test_benchmark_end_to_end_with_a_two_seed_recipe(tmp_path):
+    pytest.importorskip("stable_baselines3")
+    from magnav_agents.train import train_seeds
+    from magnav_gym.experiments.benchmark import benchmark
+
+    conf = tmp_path / "ppo.yaml"
+    conf.write_text("MagNav-v0:\n  n_envs: 2\n  n_timesteps: 128\n  policy: MlpPolicy\n  normalize: true\n"
+                    "  n_steps: 64\n  batch_size: 32\n  n_epochs: 1\n  policy_kwargs:\n    net_arch: [8, 8]\n")
+    rec = train_seeds("ppo", [0, 1], out=tmp_path / "recipe", config=conf,
+                      env_config=config_root() / "env" / "train_general.yaml", eval_every=64, eval_episodes=2,
+                      progress=False, quiet=True)
+    assert (rec / "recipe.json").is_file() and (rec / "seed1" / "curve.csv").is_file()
+    out = benchmark({"tiny": str(rec / "seed*")}, tasks=["monte_carlo", "transit"], trials=6, quick=True,
+                    out=tmp_path / "bm", progress=False, quiet=True)
+    rows = list(csv.DictReader(open(out / "results.csv")))
+    labels = {(r["controller"], r["training_seed"]) for r in rows}
+    assert labels == {("mode1", ""), ("mode2", ""), ("mode3", ""), ("random", ""), ("tiny", "0"), ("tiny", "1")}
+    assert len(rows) == 6 * 2 * 6
+    text = (out / "report.md").read_text()
+    for part in ("## Goal", "## Aggregate", "P(improvement over mode 3)", "## transit (test)", "Kruskal-Wallis"):
+        assert part in text
+    for f in ("er_nmax.png", "learning_curves.png", "report.json", "run.yaml"):
+        assert (out / f).stat().st_size > 100
+    with pytest.raises(FileExistsError):  # nothing is overwritten
+        benchmark({"tiny": str(rec / "seed*")}, tasks=["transit"], trials=2, out=out, progress=False, quiet=True)

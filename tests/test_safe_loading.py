@@ -1,0 +1,122 @@
+"""Loading a policy never runs code from the files beside it, unless the caller opts in."""
+
+from __future__ import annotations
+
+import base64
+import io
+import json
+import pickle
+import zipfile
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+from magnav_agents.factory import UnsafeFileError, load_agent  # noqa: E402
+from magnav_agents.train import train  # noqa: E402
+
+PPO_YAML = """MagNav-v0:
+  n_envs: 2
+  n_timesteps: 128
+  policy: MlpPolicy
+  normalize: true
+  n_steps: 64
+  batch_size: 32
+  n_epochs: 1
+  policy_kwargs:
+    net_arch: [16, 16]
+"""
+
+
+class _Payload:
+    """Unpickling this creates a file: the marker that code from a file ran."""
+
+    def __init__(self, marker):
+        self.marker = str(marker)
+
+    def __reduce__(self):
+        return (open, (self.marker, "w"))
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    d = tmp_path_factory.mktemp("safe")
+    (d / "ppo.yaml").write_text(PPO_YAML)
+    return train("ppo", config=d / "ppo.yaml", out=d / "run", env_overrides={"scenario.horizon": 1.0},
+                 eval_every=0, checkpoint_every=10**9, progress=False, quiet=True)
+
+
+def _rewrite_zip(src, dst, **replace):
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
+        for item in zin.infolist():
+            data = replace.get(item.filename, zin.read(item.filename))
+            zout.writestr(item, data)
+
+
+def _copy_run(trained, dst):
+    dst.mkdir()
+    for f in ("model.zip", "vecnormalize.json", "run.yaml"):
+        (dst / f).write_bytes((trained / f).read_bytes())
+    return dst
+
+
+def test_safe_load_matches_the_sb3_load(trained):
+    safe = load_agent(trained / "model.zip")
+    full = load_agent(trained / "model.zip", allow_pickle=True)
+    obs = np.random.default_rng(0).normal(0, 1, (5, safe.observation_space.shape[0])).astype(np.float32)
+    np.testing.assert_allclose(safe.predict(obs)[0], full.predict(obs)[0], atol=1e-6)
+
+
+def test_a_crafted_vecnormalize_pickle_is_not_executed(trained, tmp_path):
+    run = _copy_run(trained, tmp_path / "evil")
+    (run / "vecnormalize.json").unlink()
+    marker = tmp_path / "pwned"
+    (run / "vecnormalize.pkl").write_bytes(pickle.dumps(_Payload(marker)))
+    with pytest.raises(UnsafeFileError, match="pickle"):
+        load_agent(run / "model.zip")
+    assert not marker.exists()
+
+
+def test_a_crafted_serialized_entry_in_the_zip_is_not_executed(trained, tmp_path):
+    run = _copy_run(trained, tmp_path / "evil")
+    marker = tmp_path / "pwned"
+    with zipfile.ZipFile(trained / "model.zip") as zf:
+        data = json.loads(zf.read("data"))
+    blob = base64.b64encode(pickle.dumps(_Payload(marker))).decode()
+    for key in ("observation_space", "lr_schedule", "policy_class"):  # entries SB3's load would unpickle
+        data[key][":serialized:"] = blob
+    _rewrite_zip(trained / "model.zip", run / "model.zip", data=json.dumps(data).encode())
+    load_agent(run / "model.zip")  # loads: nothing serialised is used
+    assert not marker.exists()
+    data["policy_kwargs"] = {":type:": "<class 'dict'>", ":serialized:": blob}
+    _rewrite_zip(trained / "model.zip", run / "model.zip", data=json.dumps(data).encode())
+    with pytest.raises(UnsafeFileError, match="pickled"):
+        load_agent(run / "model.zip")
+    assert not marker.exists()
+
+
+def test_crafted_weights_are_refused_by_weights_only_loading(trained, tmp_path):
+    import torch
+
+    run = _copy_run(trained, tmp_path / "evil")
+    marker = tmp_path / "pwned"
+    buf = io.BytesIO()
+    torch.save({"x": _Payload(marker)}, buf)
+    _rewrite_zip(trained / "model.zip", run / "model.zip", **{"policy.pth": buf.getvalue()})
+    with pytest.raises(Exception, match="(?i)weights_only|unsupported|global"):
+        load_agent(run / "model.zip")
+    assert not marker.exists()
+
+
+def test_magnav_evaluate_refuses_a_pickle_and_says_how_to_opt_in(trained, tmp_path, capsys):
+    from magnav_gym.cli import main
+
+    run = _copy_run(trained, tmp_path / "evil")
+    (run / "vecnormalize.json").unlink()
+    marker = tmp_path / "pwned"
+    (run / "vecnormalize.pkl").write_bytes(pickle.dumps(_Payload(marker)))
+    rc = main(["evaluate", "--policy", str(run / "model.zip"), "--episodes", "2", "--out", str(tmp_path / "ev")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "--allow-pickle" in err and not marker.exists()
+    assert not (tmp_path / "ev").exists()  # nothing written
