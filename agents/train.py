@@ -20,14 +20,14 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from magnav_gym.config import ConfigError, _Loader, make_config, write_run_record
+from magnav_gym.config import ConfigError, _Loader, config_root, make_config, resolve_config_path, write_run_record
 from magnav_gym.fileio import atomic_write_text
 from magnav_gym.envs.reward import TERMS
 from magnav_gym.registration import ENV_ID
 
 from .factory import VECNORM_FILE, NormalizedPolicy, make_vec_env, save_normalization
 
-CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs" / "agents"
+CONFIG_DIR = config_root() / "agents"  # the shipped rl_zoo3-format hyperparameter files
 _INFO_SCALARS = tuple(f"reward/{t}" for t in TERMS) + ("cost",)
 ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "normalize")
 
@@ -43,7 +43,7 @@ def load_hyperparams(algo: str, path: str | Path | None = None, env_id: str = EN
     algos = _algos()
     if algo not in algos:
         raise ValueError(f"unknown algorithm {algo!r}: use one of {sorted(algos)}")
-    p = Path(path) if path else CONFIG_DIR / f"{algo}.yaml"
+    p = resolve_config_path(path) if path else CONFIG_DIR / f"{algo}.yaml"
     if not p.is_file():
         raise FileNotFoundError(f"hyperparameter file {str(p)!r} not found; pass --config PATH "
                                 f"(rl_zoo3 format, keyed by {env_id!r})")

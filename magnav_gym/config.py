@@ -84,10 +84,33 @@ _Loader.add_implicit_resolver(
 )
 
 
-def load_yaml(path: str | os.PathLike) -> dict:
+def config_root() -> Path:
+    """The YAML configs shipped with the package (``magnav_gym.configs``; the repository's ``configs/`` in
+    an editable install)."""
+    from importlib import resources
+
+    try:
+        return Path(str(resources.files("magnav_gym.configs")))
+    except ModuleNotFoundError:  # a source tree that is not installed
+        return Path(__file__).resolve().parent.parent / "configs"
+
+
+def resolve_config_path(path: str | os.PathLike) -> Path:
+    """``path`` if it exists; else, for a relative path inside the shipped configs (``configs/env/mc.yaml``
+    or ``env/mc.yaml``), the shipped file, so the README's examples work from any folder."""
     p = Path(path)
+    if p.is_file() or p.is_absolute():
+        return p
+    parts = p.parts[1:] if p.parts and p.parts[0] == "configs" else p.parts
+    shipped = config_root().joinpath(*parts) if parts else None
+    return shipped if shipped is not None and shipped.is_file() else p
+
+
+def load_yaml(path: str | os.PathLike) -> dict:
+    p = resolve_config_path(path)
     if not p.is_file():
-        raise ConfigError(f"config file {str(p)!r} not found (cwd {os.getcwd()}); pass an existing .yaml path")
+        raise ConfigError(f"config file {str(p)!r} not found (cwd {os.getcwd()}; shipped configs in "
+                          f"{config_root()}); pass an existing .yaml path")
     with open(p, encoding="utf-8") as fh:
         try:
             data = yaml.load(fh, Loader=_Loader)  # noqa: S506 - SafeLoader subclass

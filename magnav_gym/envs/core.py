@@ -391,10 +391,11 @@ class MagNavCore:
         """``step`` of a one-env core with Python scalars: (obs, reward, terminated, truncated, info).
         (A single env is dominated by per-call overheads: this path makes no per-entry NumPy calls.)"""
         self._advance(action, None)
-        o = self._out[0].tolist()
+        out = self._out[0].copy()
+        o = out.tolist()
         terminated = o[_O_TERM] != 0.0
         truncated = o[_O_TRUNC] != 0.0 and not terminated
-        info = self._info_row(o, self.diag[0].copy(), self.state[0].copy())
+        info = self._info_row(out, self.diag[0].copy(), self.state[0].copy())
         return self._obs_buf[0].copy(), o[_O_REW], terminated, truncated, info
 
     def _advance(self, actions, skip: np.ndarray | None) -> None:
@@ -436,14 +437,15 @@ class MagNavCore:
 
     @staticmethod
     def row_info(raw, i: int) -> dict:
-        """The same entries as ``batch_info`` for env i, as Python scalars."""
-        return MagNavCore._info_row(raw[0][i].tolist(), raw[1][i], raw[2][i])
+        """The same entries as ``batch_info`` for env i, as NumPy scalars."""
+        return MagNavCore._info_row(raw[0][i], raw[1][i], raw[2][i])
 
     @staticmethod
-    def _info_row(o: list, d: np.ndarray, s: np.ndarray) -> dict:
-        dl = d.tolist()  # one conversion per row: float(a[k]) per entry costs more
-        info = {k: (o if src == "o" else dl)[col] for k, src, col in INFO_COLUMNS}
-        info["regime"] = int(dl[P.D_REG])
+    def _info_row(o: np.ndarray, d: np.ndarray, s: np.ndarray) -> dict:
+        # NumPy scalars (np.float64, np.int64, np.bool_), as Gymnasium's own envs and the libraries that read
+        # info (torchrl) expect; indexing an array gives them directly
+        info = {k: (o if src == "o" else d)[col] for k, src, col in INFO_COLUMNS}
+        info["regime"] = np.int64(d[P.D_REG])
         info["state"] = s
         info["step_log"] = d
         info["lost"] = o[_O_LOST] != 0.0

@@ -11,6 +11,18 @@ from ..physics import plant as P
 from .core import MagNavCore
 
 
+def warn_if_cut(core: MagNavCore, max_episode_steps: int, registered: bool = False) -> None:
+    """Warn when a time limit ends episodes before the scenario's horizon."""
+    if max_episode_steps < core.max_frames:
+        import warnings
+
+        what = "the registered max_episode_steps" if registered else "max_episode_steps"
+        warnings.warn(f"{what} = {max_episode_steps} ends episodes before the scenario's horizon "
+                      f"({core.max_frames} frames = {core.max_frames * core.period:.1f} s): pass "
+                      f"max_episode_steps={core.max_frames} to gym.make (or make_vec) to run the whole reference"
+                      + (" (ignore this if you did)" if registered else ""), stacklevel=3)
+
+
 class MagNavEnv(gym.Env):
     r"""
     ## Description
@@ -149,6 +161,14 @@ class MagNavEnv(gym.Env):
         self.render_mode = render_mode
         self.metadata = dict(self.metadata, render_fps=round(self.config.plant.sensor.camera_rate))
         self._needs_reset = True
+        self._limit: int | None = None  # frames to the episode's end (set at the first reset)
+
+    @property
+    def cost_budget(self) -> float | None:
+        """The episode cost budget of the registered task (``registration.COST_BUDGETS``), if it has one."""
+        from ..registration import COST_BUDGETS
+
+        return COST_BUDGETS.get(getattr(self.spec, "id", None)) if self.spec is not None else None
 
     @property
     def clocks(self) -> dict[str, float]:
@@ -163,18 +183,32 @@ class MagNavEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
+        self._needs_reset = True  # stays so if the reset fails (bad options): no half-reset episode steps on
+        if self._limit is None:
+            self._limit = self.core.max_frames
+            registered = gym.registry.get(self.spec.id) if self.spec is not None else None
+            if registered is not None and registered.max_episode_steps:
+                # gym.make's TimeLimit will cut the episode there: warn if that is before the horizon
+                warn_if_cut(self.core, registered.max_episode_steps, registered=True)
+                self._limit = min(self._limit, registered.max_episode_steps)
         obs, info = self.core.reset_env(0, seed, options)
         self._needs_reset = False
         return obs, info
 
     def step(self, action):
         if self._needs_reset:
-            raise RuntimeError("call reset() before step() (and after an episode ended)")
+            raise RuntimeError("call reset() before step() (and after an episode ended or a reset failed)")
         obs, rew, terminated, truncated, info = self.core.step_single(action)
-        if terminated or truncated:
-            info["metrics"] = {k: float(v[0]) for k, v in self.core.episode_metrics([0]).items()}
-            self._needs_reset = True
+        # the episode's end: its horizon, or the registered time limit (gym.make's TimeLimit cuts there); with
+        # another max_episode_steps passed to gym.make, read env.unwrapped.episode_metrics() at the end
+        if terminated or truncated or self.core.frame[0] >= self._limit:
+            info["metrics"] = self.episode_metrics()
+            self._needs_reset = terminated or truncated
         return obs, rew, terminated, truncated, info
+
+    def episode_metrics(self) -> dict:
+        """``metrics.KEYS`` of the episode so far (NumPy scalars)."""
+        return {k: v[0] for k, v in self.core.episode_metrics([0]).items()}
 
     def render(self):
         if self.render_mode != "rgb_array":

@@ -1,9 +1,11 @@
 """Stable-Baselines3 ``VecEnv`` over the batched core: SB3 trains on N plants stepped by one kernel call.
 
-SB3 semantics: done envs are reset within the same ``step_wait``; the final observation is in
-``infos[i]["terminal_observation"]``; ``infos[i]["TimeLimit.truncated"]`` marks truncation; at an episode
-end ``infos[i]["episode"] = {"r", "l", "t"}`` (as ``Monitor`` writes it) and ``infos[i]["metrics"]``.
-Requires the ``rl`` extra.
+SB3 semantics, as ``DummyVecEnv``: done envs are reset within the same ``step_wait``; the final observation
+is in ``infos[i]["terminal_observation"]``; ``infos[i]["TimeLimit.truncated"]`` marks truncation; ``seed``
+and ``set_options`` apply to the next ``reset()``. At an episode end ``infos[i]["episode"] = {"r", "l", "t"}``
+as SB3's ``Monitor`` writes it (raw, unnormalised return), so ``env_is_wrapped(Monitor)`` is true and
+``evaluate_policy`` / ``EvalCallback`` report raw returns even under ``VecNormalize``; ``infos[i]["metrics"]``
+holds the task metrics. Requires the ``rl`` extra.
 """
 
 from __future__ import annotations
@@ -12,39 +14,55 @@ import time
 from typing import Any
 
 import numpy as np
+from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 from ..config import EnvConfig, make_config
 from .core import MagNavCore
+from .vector_env import PER_ENV_ATTRS
 
 
 class MagNavSB3VecEnv(VecEnv):
     def __init__(self, num_envs: int, config: EnvConfig | dict | str | None = None, *,
                  profile: str | None = None, scenario: str | None = None,
                  overrides: dict[str, Any] | None = None, seed: int | None = None):
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or not 1 <= num_envs <= 1_000_000:
+            raise ValueError(f"num_envs = {num_envs!r}: an integer in 1..1000000")
         self.config = make_config(config, profile_name=profile, scenario_name=scenario, overrides=overrides)
-        self.core = MagNavCore(self.config, num_envs)
+        self.core = MagNavCore(self.config, int(num_envs))
         self.render_mode = None
-        super().__init__(num_envs, self.core.observation_space, self.core.action_space)
-        self._seed = seed
-        self._actions = np.zeros((num_envs, 2))
-        self._ep_return = np.zeros(num_envs)
-        self._ep_len = np.zeros(num_envs, dtype=np.int64)
+        super().__init__(int(num_envs), self.core.observation_space, self.core.action_space)
+        if seed is not None:
+            self.seed(seed)
+        self._actions = np.zeros((self.num_envs, 2))
+        self._ep_return = np.zeros(self.num_envs)
+        self._ep_len = np.zeros(self.num_envs, dtype=np.int64)
         self._t0 = time.time()
-
-    def seed(self, seed: int | None = None):
-        self._seed = seed
-        return [None if seed is None else seed + i for i in range(self.num_envs)]
+        self._started = False
 
     def reset(self):
-        seeds = self.seed(self._seed) if self._seed is not None else [None] * self.num_envs
-        obs, _ = self.core.reset_envs(np.arange(self.num_envs), seeds, None)
-        self._seed = None  # later resets continue the streams, like SB3's own VecEnvs
+        opts = [dict(o) for o in self._options]
+        groups: dict[str, list[int]] = {}
+        for i, o in enumerate(opts):  # envs with the same options reset in one batched call
+            groups.setdefault(repr(sorted(o.items())), []).append(i)
+        obs = np.empty((self.num_envs,) + self.observation_space.shape, dtype=np.float32)
+        for members in groups.values():
+            idx = np.array(members)
+            o = opts[members[0]]
+            ob, infos = self.core.reset_envs(idx, [self._seeds[i] for i in members], o or None)
+            obs[idx] = ob
+            for i, info in zip(members, infos):
+                self.reset_infos[i] = info
+        self._reset_seeds()  # later resets continue each env's streams, as SB3's own VecEnvs
+        self._reset_options()
         self._ep_return[:] = 0.0
         self._ep_len[:] = 0
+        self._started = True
         return obs
 
     def step_async(self, actions: np.ndarray) -> None:
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
         self._actions = np.asarray(actions)
 
     def step_wait(self):
@@ -61,7 +79,7 @@ class MagNavSB3VecEnv(VecEnv):
                 infos[i]["TimeLimit.truncated"] = bool(trunc[i] and not term[i])
                 infos[i]["episode"] = {"r": float(self._ep_return[i]), "l": int(self._ep_len[i]),
                                        "t": round(time.time() - self._t0, 6)}
-                infos[i]["metrics"] = {k: float(v[i]) for k, v in metrics.items()}
+                infos[i]["metrics"] = {k: v[i] for k, v in metrics.items()}
             obs[idx] = self.core.reset_envs(idx, [None] * len(idx), None)[0]
             self._ep_return[idx] = 0.0
             self._ep_len[idx] = 0
@@ -70,17 +88,39 @@ class MagNavSB3VecEnv(VecEnv):
     def close(self) -> None:
         pass
 
+    # --------------------------------------------------------------------------- attribute access
+    def _value(self, name: str):
+        for obj in (self, self.core):
+            if hasattr(obj, name):
+                return getattr(obj, name)
+        raise AttributeError(f"MagNavSB3VecEnv has no attribute {name!r}")
+
     def get_attr(self, attr_name: str, indices=None):
-        return [getattr(self, attr_name) for _ in self._get_indices(indices)]
+        idx = list(self._get_indices(indices))
+        if attr_name in PER_ENV_ATTRS:
+            values = getattr(self.core, attr_name)
+            return [values[i] for i in idx]
+        v = self._value(attr_name)
+        return [v for _ in idx]
 
     def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+        if attr_name in PER_ENV_ATTRS or attr_name in ("config", "core", "num_envs"):
+            raise AttributeError(f"set_attr({attr_name!r}): set it through the config when building the env")
+        if indices is not None and len(list(self._get_indices(indices))) != self.num_envs:
+            raise ValueError("set_attr: the sub-envs share one batched core; set an attribute for all of them")
         setattr(self, attr_name, value)
 
     def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs):
-        return [getattr(self, method_name)(*method_args, **method_kwargs) for _ in self._get_indices(indices)]
+        idx = list(self._get_indices(indices))
+        if method_name in PER_ENV_ATTRS:
+            return self.get_attr(method_name, indices)
+        fn = self._value(method_name)
+        out = fn(*method_args, **method_kwargs) if callable(fn) else fn  # shared: computed once
+        return [out for _ in idx]
 
     def env_is_wrapped(self, wrapper_class, indices=None):
-        return [False for _ in self._get_indices(indices)]
+        # the episode statistics are written exactly as Monitor writes them (see the module docstring)
+        return [wrapper_class is Monitor for _ in self._get_indices(indices)]
 
     def get_images(self):
         return [None for _ in range(self.num_envs)]

@@ -31,12 +31,11 @@ SPLITS = ("train", "test")
 
 
 def config_root() -> Path:
-    """The ``configs/`` folder shipped with the package (a repository checkout or the installed copy)."""
-    here = Path(__file__).resolve().parent
-    for cand in (here.parent / "configs", here.parent.parent / "configs"):
-        if (cand / "benchmark.yaml").is_file():
-            return cand
-    raise FileNotFoundError("configs/benchmark.yaml not found beside the package; reinstall magnav-gym")
+    """The shipped ``configs/`` folder (``magnav_gym.configs``: the repository's folder in an editable
+    install, the installed copy otherwise)."""
+    from ..config import config_root as root
+
+    return root()
 
 
 @dataclass(frozen=True)
@@ -515,6 +514,7 @@ def _report_md(report: dict, tasks, recipes) -> str:
           + (", ".join(f"{k} ({len(v)} training seeds)" for k, v in recipes.items()) or "none") + ".", "",
           "## Tasks", "", "| task | split | config |", "|---|---|---|"]
     md += [f"| {t.name} | {t.split} | {Path(report['tasks'][t.name]['config']).name} |" for t in tasks]
+    md += ["", "## Summary", "", summary_table(report)]
     if report["goals"]:
         md += ["", f"## Goal: the shipped seed beats mode 3 on Er and NMax (Holm p < {GOAL_P}, Cliff's delta >= "
                f"{GOAL_DELTA}, no MO lost)", "", "| recipe | task | Er p_holm | Er delta | NMax p_holm | NMax delta | "
@@ -545,3 +545,23 @@ def _report_md(report: dict, tasks, recipes) -> str:
 
         md += ["", to_markdown(pt["tests"])]
     return "\n".join(md) + "\n"
+
+
+def summary_table(report: dict) -> str:
+    """A compact Markdown table of a benchmark report: per task, mean Er / NMax of the scripted modes and
+    of each recipe's shipped seed, and whether the goal against mode 3 is met."""
+    from ..metrics import fmt
+
+    goals = {(g["recipe"], g["task"]): g["met"] for g in report.get("goals", [])}
+    first = next(iter(report["per_task"].values()))
+    groups = list(first["summary"])
+    head = "| task | split | " + " | ".join(f"{g} Er / NMax" for g in groups) + " | goal met |"
+    lines = [head, "|---" * (len(groups) + 3) + "|"]
+    for task, pt in report["per_task"].items():
+        cells = [f"{fmt('Er', pt['summary'][g]['Er'][0])} / {fmt('NMax', pt['summary'][g]['NMax'][0])}" for g in groups]
+        met = ", ".join(f"{r}: {'yes' if ok else 'no'}" for (r, t), ok in goals.items() if t == task) or "-"
+        lines.append(f"| {task} | {pt['split']} | " + " | ".join(cells) + f" | {met} |")
+    lines.append("")
+    lines.append("Er in mm, NMax in uN (means over trials); goal: Holm p < 0.01 and Cliff's delta >= 0.5 against "
+                 "mode 3 on Er and NMax, no MO lost.")
+    return "\n".join(lines)

@@ -257,29 +257,25 @@ def _figures(run: _Run, t4: dict, mc: dict, pareto: dict, shear: dict, front: np
     return made
 
 
-FEATURED = ("ppo", "sac")  # shipped policies shown beside the paper's controllers
+def _learned_stage(run: _Run, quick: bool, progress: bool) -> str:
+    """The shipped learned recipes against the paper's controllers on the evaluation suite (``magnav
+    benchmark``: held-out tasks included); '' if none is shipped, a note if SB3 is missing."""
+    from .benchmark import benchmark, shipped_recipes, summary_table
 
-
-def _learned_stage(run: _Run, trials: int, progress: bool) -> str:
-    """The Monte Carlo table of ``magnav compare`` for the featured shipped policies ('' if none or no SB3)."""
-    from .evaluate import shipped_policies
-
-    names = [n for n in FEATURED if n in shipped_policies()]
-    if not names:
+    if not shipped_recipes():
         return ""
     try:
         import stable_baselines3  # noqa: F401
     except ImportError:
         return "(skipped: the learned controllers need the `rl` extra)"
-    from .compare import compare
+    folder = run.path / "benchmark"
+    if not (folder / "report.json").is_file():
+        if folder.exists():  # an interrupted benchmark stage: it is cheap, so run it again from scratch
+            import shutil
 
-    folder = run.path / "compare"
-    if not (folder / "compare.json").is_file():
-        compare(MODES + tuple(names), trials=trials, seed=7, out=str(folder), progress=progress, quiet=True)
-    data = json.loads((folder / "compare.json").read_text())
-    from .evaluate import summary_markdown
-
-    return summary_markdown(data["monte_carlo"]["summary"])
+            shutil.rmtree(folder)
+        benchmark(quick=quick, out=folder, progress=progress, quiet=True)
+    return summary_table(json.loads((folder / "report.json").read_text()))
 
 
 # ----------------------------------------------------------------------------------------- driver
@@ -357,10 +353,10 @@ def reproduce(out: str | None = None, quick: bool = False, resume: bool = False,
            f"NMax = {pareto['NMax'][best] * 1e6:.3f} uN.",
            "The paper: the Pareto set concentrates at the lowest N*, and along it a stronger inner loop lowers "
            "Er at a modest NMax increase.", ""]
-    learned = _learned_stage(run, trials, progress)
+    learned = _learned_stage(run, quick, progress)
     if learned:
-        md += ["## The shipped learned controllers against the paper's (same seeds; `magnav compare`)", "",
-               learned, ""]
+        md += ["## The shipped learned controllers against the paper's on the evaluation suite "
+               "(`magnav benchmark`; details in benchmark/report.md)", "", learned, ""]
     run.text("report.md", "\n".join(md) + "\n")
     summary = {"checks": [{"claim": c, "holds": ok, "measured": v} for c, ok, v in checks],
                "table4": t4m, "table5": {"mean": mean, "sd": sd}, "table2": tests,
@@ -375,6 +371,6 @@ def reproduce(out: str | None = None, quick: bool = False, resume: bool = False,
         for c, ok, v in checks:
             print(f"  [{'ok' if ok else 'MISSED'}] {c}: {v}")
         if learned:
-            print(f"\nShipped learned controllers vs the paper's, Monte Carlo protocol, n = {trials}, same seeds"
-                  f" (details: {path}/compare/compare.md):\n" + learned)
+            print("\nShipped learned controllers vs the paper's on the evaluation suite, mean per task over the "
+                  f"same trials (details: {path}/benchmark/report.md):\n" + learned)
     return path
