@@ -19,17 +19,22 @@ VECNORM_FILE = "vecnormalize.json"  # plain JSON (``save_normalization``); never
 
 def make_vec_env(n_envs: int, *, seed: int | None = 0, config=None, overrides: dict | None = None,
                  normalize: bool | dict = True, gamma: float = 0.99, norm_path: str | Path | None = None,
-                 training: bool = True):
+                 training: bool = True, lagrangian=None):
     """SB3 VecEnv of ``n_envs`` MagNav-v0 plants, optionally under ``VecNormalize``.
 
     ``norm_path``: load saved normalisation statistics (then ``normalize`` is implied). With
-    ``training=False`` the statistics are frozen and rewards are returned raw.
+    ``training=False`` the statistics are frozen and rewards are returned raw. ``lagrangian``
+    (``lagrangian.LagrangianParams``): train on the Lagrangian reward (under the normalisation).
     """
     from stable_baselines3.common.vec_env import VecNormalize
 
     from magnav_gym.envs.sb3 import MagNavSB3VecEnv
 
     venv = MagNavSB3VecEnv(n_envs, config, overrides=overrides, seed=seed)
+    if lagrangian is not None:
+        from .lagrangian import LagrangianReward
+
+        venv = LagrangianReward(venv, lagrangian)
     if norm_path is not None:
         path = Path(norm_path)
         if not path.is_file():

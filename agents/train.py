@@ -30,6 +30,7 @@ from .factory import VECNORM_FILE, NormalizedPolicy, make_vec_env, save_normaliz
 CONFIG_DIR = config_root() / "agents"  # the shipped rl_zoo3-format hyperparameter files
 _INFO_SCALARS = tuple(f"reward/{t}" for t in TERMS) + ("cost",)
 ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "normalize")
+OWN_KEYS = ("lagrangian",)  # read by magnav train only (rl_zoo3 does not know them)
 
 
 def _algos():
@@ -52,7 +53,7 @@ def load_hyperparams(algo: str, path: str | Path | None = None, env_id: str = EN
     if env_id not in data:
         raise ConfigError(f"{p}: no entry for {env_id!r} (found {sorted(data)})")
     hp = dict(data[env_id])
-    valid = set(ZOO_KEYS) | set(inspect.signature(algos[algo].__init__).parameters) - {"self", "env"}
+    valid = set(ZOO_KEYS) | set(OWN_KEYS) | set(inspect.signature(algos[algo].__init__).parameters) - {"self", "env"}
     for k in hp:
         if k not in valid:
             raise ConfigError(f"{p}: unknown hyperparameter {k!r} for {algo.upper()}; valid: "
@@ -201,6 +202,7 @@ def train(algo: str, *, timesteps: int | None = None, seed: int = 0, out: str | 
     hp.pop("n_timesteps", None)
     policy = hp.pop("policy", "MlpPolicy")
     normalize = hp.pop("normalize", False)
+    lag_cfg = hp.pop("lagrangian", None)
     outdir = Path(out) if out else Path("runs") / "train" / f"{algo}-seed{seed}"
     ckdir = outdir / "checkpoints"
     if resume:
@@ -211,15 +213,30 @@ def train(algo: str, *, timesteps: int | None = None, seed: int = 0, out: str | 
         raise FileExistsError(f"{outdir} exists and is not empty: pass --resume to continue it, or another --out")
     outdir.mkdir(parents=True, exist_ok=True)
     cls = _algos()[algo]
+    lagrangian = None
+    if lag_cfg is not None:
+        from .lagrangian import LagrangianCallback, LagrangianParams, last_lambda
+
+        if not isinstance(lag_cfg, dict):
+            raise ConfigError(f"lagrangian: expected a mapping {{budget, lr, init}}, got {lag_cfg!r}")
+        try:
+            lagrangian = LagrangianParams(**lag_cfg)
+        except TypeError as exc:
+            raise ConfigError(f"lagrangian: {exc} (keys: budget, lr, init)") from None
+        lagrangian.validate()
+        if resume and last_lambda(outdir) is not None:
+            lagrangian = LagrangianParams(lagrangian.budget, lagrangian.lr, last_lambda(outdir))
     if resume:
         from .factory import vecnormalize_path
 
         norm = vecnormalize_path(ck, ".json")
-        env = make_vec_env(n_envs, seed=seed + 1_000_003, config=env_cfg, norm_path=norm) if norm \
-            else make_vec_env(n_envs, seed=seed + 1_000_003, config=env_cfg, normalize=False)
+        env = make_vec_env(n_envs, seed=seed + 1_000_003, config=env_cfg, norm_path=norm, lagrangian=lagrangian) \
+            if norm else make_vec_env(n_envs, seed=seed + 1_000_003, config=env_cfg, normalize=False,
+                                      lagrangian=lagrangian)
         model = cls.load(ck, env=env, device="cpu")  # our own checkpoint (pickled optimizer state inside)
     else:
-        env = make_vec_env(n_envs, seed=seed, config=env_cfg, normalize=normalize, gamma=hp.get("gamma", 0.99))
+        env = make_vec_env(n_envs, seed=seed, config=env_cfg, normalize=normalize, gamma=hp.get("gamma", 0.99),
+                           lagrangian=lagrangian)
         model = cls(policy, env, seed=seed, tensorboard_log=str(outdir / "tb"), device="cpu", verbose=0, **hp)
     t0 = time.perf_counter()
     done = int(model.num_timesteps)
@@ -227,7 +244,7 @@ def train(algo: str, *, timesteps: int | None = None, seed: int = 0, out: str | 
     callbacks = CallbackList([
         _checkpoint_callback(checkpoint_every, ckdir),
         _metrics_callback(eval_every, eval_episodes, 12345, env_cfg, outdir, t0),
-    ])
+    ] + ([LagrangianCallback(outdir)] if lagrangian is not None else []))
     if remaining:
         model.learn(remaining, callback=callbacks, progress_bar=progress, reset_num_timesteps=not resume,
                     tb_log_name=algo)
@@ -238,7 +255,8 @@ def train(algo: str, *, timesteps: int | None = None, seed: int = 0, out: str | 
     steps = int(model.num_timesteps) - done
     record = {"algo": algo, "seed": seed, "total_timesteps": int(model.num_timesteps), "n_envs": n_envs,
               "wall_seconds_this_run": wall, "env_steps_per_s": steps / wall if wall > 0 else None,
-              "hyperparameters": {"policy": policy, "normalize": normalize, **hp}, "resumed": resume,
+              "hyperparameters": {"policy": policy, "normalize": normalize, **hp,
+                                  **({"lagrangian": lag_cfg} if lag_cfg is not None else {})}, "resumed": resume,
               "torch_threads": int(threads)}
     atomic_write_text(outdir / "train.json", json.dumps(record, indent=2, default=str))
     write_run_record(outdir, env_cfg, {"seed": seed}, {"train": record})

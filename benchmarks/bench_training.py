@@ -19,7 +19,6 @@ import argparse
 import csv
 import json
 import time
-from pathlib import Path
 
 import numpy as np
 

@@ -36,8 +36,8 @@ def run_episode(scenario: str = "mc", seed: int = 0, seconds: float | None = Non
         action, state = policy.predict(obs, state)
         obs, r, term, trunc, info = env.step(action)
         s = info["state"]
-        for k, v in (("t", s[P.S_T]), ("x_ref", info["x_ref"]), ("x", s[P.S_X]), ("x_m", s[P.S_XM]),
-                     ("theta_m", s[P.S_TH]), ("N", info["normal_force_max"]),
+        for k, v in (("t", s[P.S_T]), ("x_ref", info["x_ref"]), ("x", s[P.S_X]), ("x_m", s[P.S_X_M]),
+                     ("theta_m", s[P.S_THETA_M]), ("N", info["normal_force_max"]),
                      ("x_cam", env.unwrapped.layout.get(obs, "x_cam"))):
             rows[k].append(float(v))
         if term or trunc:
@@ -89,21 +89,43 @@ def _plot(rows: dict, path: Path, n_limit: float) -> Path:
     return save_figure(fig, path)
 
 
+class _Formatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows each option's default unless its help already says it (or there is none to show)."""
+
+    def _get_help_string(self, action):
+        h = action.help or ""
+        if "default" in h or action.default in (None, False, argparse.SUPPRESS) or action.required:
+            return h
+        return super()._get_help_string(action)
+
+
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="magnav", description=__doc__)
+    from magnav_gym import __version__
+
+    fmt = _Formatter
+    ap = argparse.ArgumentParser(prog="magnav", description=__doc__, formatter_class=fmt)
+    ap.add_argument("--version", action="version", version=f"magnav-gym {__version__}")
     sub = ap.add_subparsers(dest="cmd", required=True)
+    _add_parser = sub.add_parser
+
+    def add_parser(name, **kw):  # every subcommand shows its defaults in --help
+        return _add_parser(name, formatter_class=fmt, **kw)
+
+    sub.add_parser = add_parser
     r = sub.add_parser("run", help="one episode of MagNav-v0 under the paper's mode 1; metrics + PNG")
-    r.add_argument("--scenario", default="mc", help="preset: mc (default), sim, bench, random")
-    r.add_argument("--config", default=None, help="a YAML env config (overrides --scenario)")
-    r.add_argument("--seed", type=int, default=0)
-    r.add_argument("--seconds", type=float, default=None, help="horizon (default: the scenario's)")
+    r.add_argument("--scenario", default="mc", help="scenario preset (scenarios.SCENARIOS: mc, sim, bench, random, "
+                   "sine, multisine, point_to_point, chirp, transit, triangle, train_mix)")
+    r.add_argument("--config", default=None, help="a YAML env config (instead of --scenario)")
+    r.add_argument("--seed", type=int, default=0, help="episode seed (plant, reference and noise)")
+    r.add_argument("--seconds", type=float, default=None, help="horizon in s (default: the scenario's)")
     r.add_argument("--out", default="runs/demo", help="output folder")
     e = sub.add_parser("evaluate", help="evaluate a policy (scripted name or SB3 .zip) on sampled plants")
-    e.add_argument("--policy", required=True, help="mode1 | mode2 | mode3 | path/to/model.zip")
-    e.add_argument("--scenario", default="mc")
-    e.add_argument("--config", default=None, help="a YAML env config (overrides --scenario)")
-    e.add_argument("--episodes", type=int, default=100)
-    e.add_argument("--seed", type=int, default=7)
+    e.add_argument("--policy", required=True, help="mode1 | mode2 | mode3 | a shipped policy (ppo, sac, "
+                   "ppo-lagrangian) | a run folder or model.zip")
+    e.add_argument("--scenario", default="mc", help="scenario preset on top of the policy's env")
+    e.add_argument("--config", default=None, help="a YAML env config (instead of the policy's env + --scenario)")
+    e.add_argument("--episodes", type=int, default=100, help="episodes (trials), 1..100000")
+    e.add_argument("--seed", type=int, default=7, help="Monte Carlo seed of the trial seeds")
     e.add_argument("--out", default=None, help="output folder (default results/eval-<policy>-<scenario>)")
     e.add_argument("--allow-pickle", action="store_true",
                    help="load SB3 zips and vecnormalize.pkl files with pickle: a crafted file can run any code; "
@@ -114,24 +136,24 @@ def main(argv: list[str] | None = None) -> int:
     rp.add_argument("--out", default=None, help="results folder (default results/reproduce-<time>)")
     rp.add_argument("--trials", type=int, default=None, help="Monte Carlo trials per mode (default 500)")
     t = sub.add_parser("train", help="train SB3 PPO or SAC on MagNav-v0 (configs/agents/<algo>.yaml)")
-    t.add_argument("--algo", required=True, choices=["ppo", "sac"])
+    t.add_argument("--algo", required=True, choices=["ppo", "sac"], help="Stable-Baselines3 algorithm")
     t.add_argument("--timesteps", type=int, default=None, help="total env steps (default: the config's)")
-    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--seed", type=int, default=0, help="training seed (torch, env streams)")
     t.add_argument("--seeds", default=None, help="several seeds, e.g. 0-4 or 0,2,5: one run each in --out/seed<k>")
     t.add_argument("--out", default=None, help="run folder (default runs/train/<algo>-seed<seed>)")
     t.add_argument("--config", default=None, help="rl_zoo3-format hyperparameter YAML")
     t.add_argument("--env-config", default=None, help="env YAML (as for gym.make(config=...))")
-    t.add_argument("--n-envs", type=int, default=None)
+    t.add_argument("--n-envs", type=int, default=None, help="batched envs (default: the config's n_envs)")
     t.add_argument("--checkpoint-every", type=int, default=50_000, help="env steps between checkpoints")
     t.add_argument("--eval-every", type=int, default=50_000, help="env steps between evaluation episodes")
     t.add_argument("--resume", action="store_true", help="continue from the last checkpoint in --out")
     t.add_argument("--threads", type=int, default=1, help="torch threads (1 is fastest for these MLPs)")
-    c = sub.add_parser("compare", help="learned vs scripted controllers on the same seeds (+ robustness)")
+    c = sub.add_parser("compare", help="named controllers on the Table 4, Monte Carlo and robustness tasks "
+                       "(magnav benchmark restricted to them)")
     c.add_argument("--policies", default="mode1,mode2,mode3,ppo", help="comma-separated names or .zip paths")
-    c.add_argument("--trials", type=int, default=500)
-    c.add_argument("--seed", type=int, default=7)
-    c.add_argument("--out", default=None, help="output folder (default results/compare)")
-    c.add_argument("--config", default=None, help="base env YAML (default: the shipped policy's env)")
+    c.add_argument("--trials", type=int, default=500, help="trials per setting")
+    c.add_argument("--seed", type=int, default=7, help="Monte Carlo seed of the trial seeds")
+    c.add_argument("--out", default=None, help="output folder (default results/benchmark-<time>)")
     b = sub.add_parser("benchmark", help="every controller on the evaluation suite (configs/benchmark.yaml)")
     b.add_argument("--quick", action="store_true", help="50 trials per task and a coarse mode-3 sweep")
     b.add_argument("--trials", type=int, default=None, help="trials per task (default: the suite's, 500)")
@@ -187,8 +209,7 @@ def main(argv: list[str] | None = None) -> int:
 
             if args.trials < 2:
                 ap.error(f"--trials {args.trials}: need at least 2 for the statistics")
-            compare(tuple(p for p in args.policies.split(",") if p), args.trials, args.seed, args.out,
-                    config=args.config)
+            compare(tuple(p for p in args.policies.split(",") if p), args.trials, args.seed, args.out)
         elif args.cmd == "benchmark":
             from magnav_gym.experiments.benchmark import benchmark
 

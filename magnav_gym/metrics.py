@@ -20,7 +20,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from .physics.plant import D_E2, D_EMAX, D_N2, D_NMAX, D_NOVER
+from .physics.plant import D_E2_INT, D_E_ABS_MAX, D_N2_INT, D_N_MAX, D_N_OVER_TIME
 
 KEYS = ("Er", "ErMax", "In", "NMax", "N_rms", "T_over", "smoothness", "T")
 UNITS = {"Er": "m", "ErMax": "m", "In": "N^2 s", "NMax": "N", "N_rms": "N", "T_over": "s",
@@ -43,13 +43,13 @@ _E2, _EMAX, _N2, _NMAX, _NOVER, _DA2, _K = range(7)
 @nb.njit(cache=True)
 def accumulate(acc, d, da2):
     """Fold one frame's step-log row ``d`` (and its squared action change) into an accumulator row."""
-    acc[_E2] += d[D_E2]
-    if d[D_EMAX] > acc[_EMAX]:
-        acc[_EMAX] = d[D_EMAX]
-    acc[_N2] += d[D_N2]
-    if d[D_NMAX] > acc[_NMAX]:
-        acc[_NMAX] = d[D_NMAX]
-    acc[_NOVER] += d[D_NOVER]
+    acc[_E2] += d[D_E2_INT]
+    if d[D_E_ABS_MAX] > acc[_EMAX]:
+        acc[_EMAX] = d[D_E_ABS_MAX]
+    acc[_N2] += d[D_N2_INT]
+    if d[D_N_MAX] > acc[_NMAX]:
+        acc[_NMAX] = d[D_N_MAX]
+    acc[_NOVER] += d[D_N_OVER_TIME]
     acc[_DA2] += da2
     acc[_K] += 1.0
 

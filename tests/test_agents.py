@@ -136,3 +136,36 @@ def test_learned_policy_refuses_a_mismatched_action_mapping(tmp_path):
 
     with pytest.raises(ValueError, match="trained with action"):
         load_policy(str(shipped_policies()["ppo-baseline"]), make_config(overrides={"action.mode": "incremental"}))
+
+
+def test_ppo_lagrangian_raises_the_multiplier_when_the_cost_exceeds_the_budget(tmp_path):
+    from magnav_agents.lagrangian import LagrangianParams, LagrangianReward
+    from magnav_gym.envs.sb3 import MagNavSB3VecEnv
+
+    # the wrapper alone: r' = (r - lambda c) / (1 + lambda), episode costs recorded, projected ascent
+    venv = LagrangianReward(MagNavSB3VecEnv(2, overrides={**SHORT, "reward.normal_limit": 1e-6}, seed=0),
+                            LagrangianParams(budget=1.0, lr=0.5, init=2.0))
+    venv.reset()
+    venv.step_async(np.zeros((2, 2)))
+    _, shaped, _, infos = venv.step_wait()
+    raw = np.array([i["reward/tracking"] + i["reward/normal_force"] + i["reward/action_rate"] + i["reward/lost"]
+                    + i["reward/excess"] for i in infos])
+    cost = np.array([i["cost"] for i in infos])
+    assert cost.min() > 0  # the magnet starts flat: N = 2.26 uN > 1 uN
+    np.testing.assert_allclose(shaped, (raw - 2.0 * cost) / 3.0, rtol=1e-5)
+    venv.finished_costs = [3.0, 5.0]
+    assert venv.update() == 4.0 and venv.lam == pytest.approx(2.0 + 0.5 * (4.0 - 1.0))
+    venv.finished_costs = [0.0]
+    venv.lam = 0.2
+    venv.update()
+    assert venv.lam == 0.0  # projected onto lambda >= 0
+    # through magnav train: lagrangian.csv with a growing multiplier (mode-1-like loads exceed 1 uN)
+    conf = tmp_path / "lag.yaml"
+    conf.write_text(PPO_YAML + "  lagrangian:\n    budget: 0.0\n    lr: 0.01\n")
+    out = train("ppo", config=conf, out=tmp_path / "lag", env_overrides={**SHORT, "reward.normal_limit": 1e-6},
+                eval_every=0, progress=False, quiet=True)
+    rows = (out / "lagrangian.csv").read_text().splitlines()
+    assert rows[0] == "step,lambda,episode_cost,budget" and len(rows) >= 3
+    lams = [float(r.split(",")[1]) for r in rows[1:]]
+    assert lams[-1] > lams[0] >= 0.0
+    assert json.loads((out / "train.json").read_text())["hyperparameters"]["lagrangian"]["budget"] == 0.0

@@ -15,9 +15,9 @@ import pytest
 
 from magnav_gym.params import profile, replace
 from magnav_gym.physics import plant as pl
-from magnav_gym.physics.contact import (REGIME_REST, REGIME_ROLL, REGIME_SLIDE, REST, ROLL, SLIP,
+from magnav_gym.physics.contact import (REST, ROLL, ROLL_SLIP, SLIDE,
                                         kinetic_friction, mo_tangential_step, normal_constraint,
-                                        reported_regime, rolling_threshold, sliding_threshold)
+                                        rolling_threshold, sliding_threshold)
 from magnav_gym.physics.forces import magnetic_force
 
 P = profile("P")
@@ -79,14 +79,14 @@ def test_statics_rest_at_minus_2mm():
     frames = int(round(0.5 * P.sensor.camera_rate))
     st, dg = _run(P, 0.0, 2e-3, lambda k: (2e-3, 0.0), frames)
     assert np.all(st[:, pl.S_X] == 0.0)
-    assert np.all(st[:, pl.S_XD] == 0.0) and np.all(st[:, pl.S_PHID] == 0.0)
-    assert np.all(st[:, pl.S_REG] == REST) and np.all(dg[:, pl.D_REG] == REGIME_REST)
-    assert np.all(np.abs(st[:, pl.S_XM] - 2e-3) < 1e-12)
-    np.testing.assert_allclose(dg[:, pl.D_REST], P.control_period, rtol=1e-9)
-    assert dg[0, pl.D_FMX] == pytest.approx(1.77e-7, rel=0.01)
+    assert np.all(st[:, pl.S_X_DOT] == 0.0) and np.all(st[:, pl.S_PHI_DOT] == 0.0)
+    assert np.all(st[:, pl.S_REGIME] == REST) and np.all(dg[:, pl.D_REGIME] == REST)
+    assert np.all(np.abs(st[:, pl.S_X_M] - 2e-3) < 1e-12)
+    np.testing.assert_allclose(dg[:, pl.D_REST_TIME], P.control_period, rtol=1e-9)
+    assert dg[0, pl.D_F_MX] == pytest.approx(1.77e-7, rel=0.01)
     assert dg[0, pl.D_N] == pytest.approx(2.22e-6, rel=0.01)
     # at rest the wall holds the MO: F_fr = -F_a
-    assert dg[-1, pl.D_FFR] == pytest.approx(-dg[-1, pl.D_FMX], rel=1e-12)
+    assert dg[-1, pl.D_F_FR] == pytest.approx(-dg[-1, pl.D_F_MX], rel=1e-12)
 
 
 def test_statics_rolls_at_minus_9mm():
@@ -99,10 +99,10 @@ def test_statics_rolls_at_minus_9mm():
     x = st[:, pl.S_X]
     assert x[0] > 1e-3
     assert np.all(np.diff(x) >= 0.0)  # only toward the magnet
-    assert dg[0, pl.D_REG] == REGIME_ROLL
-    assert np.any(st[:, pl.S_REG] == ROLL)
+    assert dg[0, pl.D_REGIME] == ROLL
+    assert np.any(st[:, pl.S_REGIME] == ROLL)
     assert 0.0 < 9e-3 - x[-1] < 9e-3  # stopped before passing the magnet
-    assert st[-1, pl.S_REG] == REST
+    assert st[-1, pl.S_REGIME] == REST
 
 
 # --------------------------------------------------------------------------------------- §6.5 bookkeeping
@@ -114,18 +114,18 @@ def test_regime_bookkeeping_in_plant():
     T = P.control_period
     st, dg = _run(P, 0.0, 0.0, lambda k: (0.018 * math.sin(w * (k + 1) * T), 0.0), int(4.0 / T))
     r = P.mo.radius
-    roll = dg[:, pl.D_REG] == REGIME_ROLL
-    rest = dg[:, pl.D_REG] == REGIME_REST
+    roll = dg[:, pl.D_REGIME] == ROLL
+    rest = dg[:, pl.D_REGIME] == REST
     assert roll.sum() > 10 and rest.sum() > 0
-    xd, phid = st[:, pl.S_XD], st[:, pl.S_PHID]
+    xd, phid = st[:, pl.S_X_DOT], st[:, pl.S_PHI_DOT]
     vs = np.abs(xd - r * phid)
     assert np.all(vs[roll] <= 1e-12 * np.abs(xd[roll]))
-    assert np.all(st[roll, pl.S_REG] == ROLL)
+    assert np.all(st[roll, pl.S_REGIME] == ROLL)
     assert np.all(xd[rest] == 0.0) and np.all(phid[rest] == 0.0)
     stick = roll | rest
-    assert np.all(np.abs(dg[stick, pl.D_FFR]) <= P.contact.static_friction * dg[stick, pl.D_N] * (1 + 1e-12))
+    assert np.all(np.abs(dg[stick, pl.D_F_FR]) <= P.contact.static_friction * dg[stick, pl.D_N] * (1 + 1e-12))
     # the MO follows the magnet (it is dragged, not lost)
-    assert np.abs(st[:, pl.S_X] - st[:, pl.S_XM]).max() < 0.012
+    assert np.abs(st[:, pl.S_X] - st[:, pl.S_X_M]).max() < 0.012
 
 
 @pytest.mark.parametrize("k_r0", [1.1e-4, 2.0e-4, 4.0e-4])
@@ -145,7 +145,7 @@ def test_stick_friction_bound_random(k_r0):
     rolling = rng.random(size) >= 0.4
     xds = np.where(rolling, rng.choice([-1.0, 1.0], size) * 10 ** rng.uniform(-6, -1, size), 0.0)
     hs = rng.choice([2e-5, 2e-4], size)
-    count = {REST: 0, ROLL: 0, SLIP: 0}
+    count = {REST: 0, ROLL: 0, SLIDE: 0, ROLL_SLIP: 0}
     for n, f_a, roll, xd, h in zip(ns.tolist(), f_as.tolist(), rolling.tolist(), xds.tolist(), hs.tolist()):
         regime = ROLL if roll else REST
         phid = xd / r
@@ -161,7 +161,7 @@ def test_stick_friction_bound_random(k_r0):
             assert xd1 == 0.0 and phid1 == 0.0
     assert count[ROLL] > 300 and count[REST] > 300
     if k_r0 > k_s * r:
-        assert count[SLIP] > 300
+        assert count[SLIDE] + count[ROLL_SLIP] > 300
 
 
 @pytest.mark.parametrize("k_r0", [1.1e-4, 4.0e-4], ids=["roll-first", "slide-first"])
@@ -177,7 +177,7 @@ def test_stick_threshold(k_r0, sign):
         assert below[4] == REST and below[1] == 0.0 and below[0] == 0.0
         assert below[5] == pytest.approx(-sign * thr * (1 - 1e-9), rel=1e-14)
         above = _step(p, 0.0, 0.0, 0.0, 0.0, REST, sign * thr * (1 + 1e-9), 0.0, n)
-        expect = ROLL if rolling_threshold(n, p) <= sliding_threshold(n, p) else SLIP
+        expect = ROLL if rolling_threshold(n, p) <= sliding_threshold(n, p) else SLIDE
         assert above[4] == expect
         assert above[1] * sign > 0.0  # moves along the force
 
@@ -194,8 +194,7 @@ def test_slip_regime_sliding_without_rolling():
     xd_ref = 0.0
     for k in range(200):
         x, xd, phi, phid, reg, f_fr = _step(p, x, xd, phi, phid, reg, f_a, 0.0, n, h)
-        assert reg == SLIP and phid == 0.0 and phi == 0.0
-        assert reported_regime(reg, phid) == REGIME_SLIDE
+        assert reg == SLIDE and phid == 0.0 and phi == 0.0
         fk = kinetic_friction(abs(xd_ref), n, c.dynamic_friction, c.stribeck_b1_per_newton,
                               c.stribeck_b3_per_newton)
         assert f_fr == pytest.approx(-fk, rel=1e-12)
@@ -216,10 +215,10 @@ def test_slip_locks_into_rolling():
     p = replace(P, **{"contact.rolling_k0": 0.0, "contact.rolling_gamma": 0.0})
     m, J, r = p.mo.mass, p.mo.inertia, p.mo.radius
     n, h = 2e-6, 2e-5
-    x, xd, phi, phid, reg = 0.0, 0.01, 0.0, 0.0, SLIP  # thrown forward without spin
+    x, xd, phi, phid, reg = 0.0, 0.01, 0.0, 0.0, SLIDE  # thrown forward without spin
     for k in range(100000):
         x, xd, phi, phid, reg, f_fr = _step(p, x, xd, phi, phid, reg, 0.0, 0.0, n, h)
-        if reg != SLIP:
+        if reg not in (SLIDE, ROLL_SLIP):
             break
     assert reg == ROLL
     assert abs(xd - r * phid) <= 1e-12 * abs(xd)
@@ -282,7 +281,7 @@ def test_roll_to_slip_direction():
     for xd in np.linspace(0.001, 0.05, 200):
         _, xd1, _, phid1, reg, f_fr = _step(P, 0.0, xd, 0.0, xd / r, ROLL, f_a, 0.0, n)
         fk = kinetic_friction(0.0, n, c.dynamic_friction, c.stribeck_b1_per_newton, c.stribeck_b3_per_newton)
-        if not (reg == SLIP and f_fr == pytest.approx(-fk, rel=1e-6) and xd1 > r * phid1):
+        if not (reg == ROLL_SLIP and f_fr == pytest.approx(-fk, rel=1e-6) and xd1 > r * phid1):
             wrong.append((xd, reg, f_fr))
     assert not wrong, f"{len(wrong)}/200 wrong, e.g. {wrong[:3]}"
 

@@ -97,8 +97,8 @@ def test_closed_loop_position_step():
     xs, vs = [], []
     for k in range(int(round(0.3 / T))):
         s, _ = pl.plant_step(s, np.array([0.005, 0.0]), P)
-        xs.append(s[0, pl.S_XM])
-        vs.append(s[0, pl.S_XMD])
+        xs.append(s[0, pl.S_X_M])
+        vs.append(s[0, pl.S_X_M_DOT])
     xs, vs = np.array(xs), np.array(vs)
     t = (np.arange(len(xs)) + 1) * T
     settled = t >= 0.2 - 1e-12
@@ -149,12 +149,12 @@ def test_lag_drive_in_plant():
     s = pl.initial_state(p, 1, x0=-0.03, x_m0=0.0)
     for k in range(1, 8):
         s, _ = pl.plant_step(s, np.array([0.004, 0.2]), p)
-        assert s[0, pl.S_XM] == pytest.approx(0.004 * (1 - math.exp(-k * T / tau)), rel=1e-9)
-        assert s[0, pl.S_TH] == pytest.approx(0.2 * (1 - math.exp(-k * T / tau)), rel=1e-9)
+        assert s[0, pl.S_X_M] == pytest.approx(0.004 * (1 - math.exp(-k * T / tau)), rel=1e-9)
+        assert s[0, pl.S_THETA_M] == pytest.approx(0.2 * (1 - math.exp(-k * T / tau)), rel=1e-9)
     # after tau exactly 1 - 1/e is reached (one 'frame' of length tau)
     p2 = replace(p, **{"sensor.camera_rate": 1.0 / tau})
     s, _ = pl.plant_step(pl.initial_state(p2, 1, x0=-0.03), np.array([0.004, 0.0]), p2)
-    assert s[0, pl.S_XM] == pytest.approx(0.004 * (1 - math.exp(-1.0)), rel=1e-9)
+    assert s[0, pl.S_X_M] == pytest.approx(0.004 * (1 - math.exp(-1.0)), rel=1e-9)
 
 
 @pytest.mark.parametrize("model", ["dc", "lag"])
@@ -168,8 +168,8 @@ def test_end_stops(model, side):
     xs = []
     for _ in range(int(round(0.4 / p.control_period))):
         s, _ = pl.plant_step(s, np.array([side * 0.1, 0.0]), p)
-        xs.append(s[0, pl.S_XM])
-        assert side * s[0, pl.S_XMD] <= 0.0 or side * s[0, pl.S_XM] < side * lim
+        xs.append(s[0, pl.S_X_M])
+        assert side * s[0, pl.S_X_M_DOT] <= 0.0 or side * s[0, pl.S_X_M] < side * lim
     xs = np.array(xs)
     assert np.all(side * xs <= side * lim)
     assert xs[-1] == lim

@@ -27,7 +27,7 @@ import numpy as np
 
 from magnav_gym.params import profile, replace
 from magnav_gym.physics import plant as pl
-from magnav_gym.physics.contact import REGIME_REST, REGIME_ROLL
+from magnav_gym.physics.contact import REST, ROLL
 from magnav_gym.physics.field import field_H
 
 X_M = 0.010  # magnet position; MO starts at 0 -> dx = -10 mm
@@ -40,9 +40,9 @@ def _params(max_substep, force_model="exact"):
 
 
 def _energy(s, p):
-    x, xd, z, phid = s[pl.S_X], s[pl.S_XD], s[pl.S_Z], s[pl.S_PHID]
+    x, xd, z, phid = s[pl.S_X], s[pl.S_X_DOT], s[pl.S_Z], s[pl.S_PHI_DOT]
     mg = p.magnet
-    h = field_H(np.array([x, 0.0, z]), (s[pl.S_XM], mg.y_offset, p.magnet_z), s[pl.S_TH],
+    h = field_H(np.array([x, 0.0, z]), (s[pl.S_X_M], mg.y_offset, p.magnet_z), s[pl.S_THETA_M],
                 (mg.side_x, mg.side_y, mg.side_z), mg.magnetization) / mg.magnetization
     kin = 0.5 * p.mo.mass * xd**2 + 0.5 * p.mo.inertia * phid**2
     return kin - 0.5 * p.force_constant * float(h @ h), kin
@@ -58,10 +58,10 @@ def _run(p, duration=0.4):
         es.append(e)
         ks.append(k)
         xs.append(s[0, pl.S_X])
-        regs.append(d[0, pl.D_REG])
-        ffr.append(d[0, pl.D_FFR])
+        regs.append(d[0, pl.D_REGIME])
+        ffr.append(d[0, pl.D_F_FR])
         ns.append(d[0, pl.D_N])
-        assert s[0, pl.S_XM] == X_M  # the magnet really is fixed
+        assert s[0, pl.S_X_M] == X_M  # the magnet really is fixed
     return e0, np.array(es), np.array(ks), np.array(xs), np.array(regs), np.array(ffr), np.array(ns)
 
 
@@ -72,7 +72,7 @@ def test_energy_conserved_fixed_magnet():
     # the motion is the intended one: a full swing through the well, pure rolling, no slip
     assert np.ptp(xs) > 0.018 and xs.max() - X_M > 0.009
     assert kscale > 3e-9  # ~ (K/2)(|h(0)|^2 - |h(-10 mm)|^2) = 3.5e-9 J
-    assert np.all(np.isin(regs, (REGIME_REST, REGIME_ROLL)))
+    assert np.all(np.isin(regs, (REST, ROLL)))
     assert np.all(np.abs(ffr) <= p.contact.static_friction * ns)
     drift = np.abs(es - e0).max() / kscale
     assert drift < 1e-3, f"max |E - E0| / K_max = {drift:.2e}"

@@ -310,13 +310,13 @@ def test_drag_and_viscous_torque_in_plant():
                       "contact.rolling_gamma": 0.0})
     m, J, r = p.mo.mass, p.mo.inertia, p.mo.radius
     s = pl.initial_state(p, 1, x0=-1.0, x_m0=0.06)
-    s[0, pl.S_XD], s[0, pl.S_PHID], s[0, pl.S_REG] = 0.01, 0.01 / r, ROLL
+    s[0, pl.S_X_DOT], s[0, pl.S_PHI_DOT], s[0, pl.S_REGIME] = 0.01, 0.01 / r, ROLL
     s2, d = pl.plant_step(s, np.array([0.06, 0.0]), p)
     lam = 1e-7 * (1 + 4.0 / 3.0) / (m + J / r**2)
     expected = 0.01 * (1 - p.substep * lam) ** p.substeps
-    assert s2[0, pl.S_REG] == ROLL
-    assert s2[0, pl.S_XD] == pytest.approx(expected, rel=1e-6)
-    assert s2[0, pl.S_XD] == pytest.approx(0.01 * math.exp(-lam * p.control_period), rel=0.02)
+    assert s2[0, pl.S_REGIME] == ROLL
+    assert s2[0, pl.S_X_DOT] == pytest.approx(expected, rel=1e-6)
+    assert s2[0, pl.S_X_DOT] == pytest.approx(0.01 * math.exp(-lam * p.control_period), rel=0.02)
 
 
 def test_kernel_cached_cell_equals_lookup():
@@ -331,12 +331,12 @@ def test_kernel_cached_cell_equals_lookup():
         cmd = np.array([0.02 * math.sin(0.3 * k), 0.8 * math.sin(0.2 * k)])
         s, d = pl.plant_step(s, cmd, P)
         # the last substep's force acts at the MO position before its update x += h x' (semi-implicit)
-        dx, th = s[0, pl.S_X] - P.substep * s[0, pl.S_XD] - s[0, pl.S_XM], s[0, pl.S_TH]
+        dx, th = s[0, pl.S_X] - P.substep * s[0, pl.S_X_DOT] - s[0, pl.S_X_M], s[0, pl.S_THETA_M]
         g = tab.lookup(dx, th) * P.force_constant
-        np.testing.assert_allclose([d[0, pl.D_FMX], d[0, pl.D_FMZ]], g, rtol=1e-9, atol=1e-12 * FULL_SCALE)
+        np.testing.assert_allclose([d[0, pl.D_F_MX], d[0, pl.D_F_MZ]], g, rtol=1e-9, atol=1e-12 * FULL_SCALE)
     # beyond the table: the same far field in the kernel and in lookup()
     s = pl.initial_state(P, 1, x0=-0.015, x_m0=0.055)
     s, d = pl.plant_step(s, np.array([0.055, 0.3]), P)
-    dx = s[0, pl.S_X] - s[0, pl.S_XM]
+    dx = s[0, pl.S_X] - s[0, pl.S_X_M]
     assert dx < -0.06
-    np.testing.assert_allclose(d[0, pl.D_FMX], tab.lookup(dx, s[0, pl.S_TH])[0] * P.force_constant, rtol=1e-9)
+    np.testing.assert_allclose(d[0, pl.D_F_MX], tab.lookup(dx, s[0, pl.S_THETA_M])[0] * P.force_constant, rtol=1e-9)

@@ -13,10 +13,10 @@ from magnav_gym.physics import plant as P
 def _log(rows):
     log = np.zeros((len(rows), 2, len(P.DIAG_FIELDS)))
     for k, (e2, emax, n2, nmax) in enumerate(rows):
-        log[k, :, P.D_E2] = e2
-        log[k, :, P.D_EMAX] = emax
-        log[k, :, P.D_N2] = n2
-        log[k, :, P.D_NMAX] = nmax
+        log[k, :, P.D_E2_INT] = e2
+        log[k, :, P.D_E_ABS_MAX] = emax
+        log[k, :, P.D_N2_INT] = n2
+        log[k, :, P.D_N_MAX] = nmax
     log[:, 1] *= 2.0  # second episode: doubled integrals
     return log
 

@@ -41,12 +41,12 @@ def test_relative_frame_entries_are_offsets_of_the_camera_position():
         g = {n: lay.get(obs, n) for n in lay.names}
         tol = 2e-7  # float32 of value / scale
         assert g["e_cam"] == pytest.approx(xr - cam[0, 0], abs=tol)
-        assert g["x_m_rel"] == pytest.approx(s[P.S_XM] - cam[0, 0], abs=tol)
+        assert g["x_m_rel"] == pytest.approx(s[P.S_X_M] - cam[0, 0], abs=tol)
         assert g["ahead_12"] == pytest.approx(reference_at(ref, t + 12 * T)[0] - xr, abs=tol)
         if k >= 3:
             assert g["dx_cam_3"] == pytest.approx(cam[0, 0] - rows[k - 3][2][0, 0], abs=tol)
-        assert g["cmd_x_rel"] == pytest.approx(cmd[0] - s[P.S_XM], abs=tol)
-        assert g["cmd_theta_rel"] == pytest.approx(cmd[1] - s[P.S_TH], abs=2e-6)
+        assert g["cmd_x_rel"] == pytest.approx(cmd[0] - s[P.S_X_M], abs=tol)
+        assert g["cmd_theta_rel"] == pytest.approx(cmd[1] - s[P.S_THETA_M], abs=2e-6)
 
 
 def test_relative_observation_is_invariant_to_where_the_task_happens():

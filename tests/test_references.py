@@ -128,7 +128,7 @@ def test_plant_integrates_shaped_references_like_the_exact_reference():
     t = 0.0
     for _ in range(90):
         state, diag = P.plant_step(state, [0.05, 0.0], p, rows)
-        e2_plant += diag[:, P.D_E2]
+        e2_plant += diag[:, P.D_E2_INT]
         ts = t + h * np.arange(1, n_sub + 1)
         for i in range(2):
             x, _ = reference_values(rows[i], ts)

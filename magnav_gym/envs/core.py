@@ -107,8 +107,8 @@ def _observe_row(out, cam, lat, s, t, ref_row, cmd, prev_a, codes, args, period,
 
     cam: (depth, 2) camera samples of this env, newest first; the agent sees ``cam[lat]``."""
     c0 = cam[lat, 0]
-    xm = _encoder(s[P.S_XM], enc_res[0])
-    th = _encoder(s[P.S_TH], enc_res[1])
+    xm = _encoder(s[P.S_X_M], enc_res[0])
+    th = _encoder(s[P.S_THETA_M], enc_res[1])
     xr, vr = reference_at(ref_row, t)
     for j in range(codes.shape[0]):
         code = codes[j]
@@ -153,8 +153,8 @@ def _post_one(i, state, diag, a, prev_a, frame, max_frames, lost_distance, perio
     d = diag[i]
     s = state[i]
     da2 = (a[i, 0] - prev_a[i, 0]) ** 2 + (a[i, 1] - prev_a[i, 1]) ** 2
-    tr, nf, ra, ex, cost = frame_terms(d[P.D_E2], d[P.D_N2], d[P.D_NEXC], da2, period, w)
-    lost = abs(s[P.S_X] - s[P.S_XM]) > lost_distance
+    tr, nf, ra, ex, cost = frame_terms(d[P.D_E2_INT], d[P.D_N2_INT], d[P.D_N_EXCESS_INT], da2, period, w)
+    lost = abs(s[P.S_X] - s[P.S_X_M]) > lost_distance
     # losing the MO ends the episode: charge the frames it would have run, so ending early never pays
     lp = -w[5] * (max_frames - frame[i]) if lost else 0.0
     rew = tr + nf + ra + lp + ex
@@ -223,8 +223,8 @@ INFO_COLUMNS = (
     ("reward/excess", "o", _O_EXCESS),
     ("cost", "o", _O_COST),
     ("normal_force", "d", P.D_N),
-    ("normal_force_max", "d", P.D_NMAX),
-    ("x_ref", "d", P.D_XREF),
+    ("normal_force_max", "d", P.D_N_MAX),
+    ("x_ref", "d", P.D_X_REF),
 )
 
 
@@ -428,7 +428,7 @@ class MagNavCore:
         """The per-step info entries as arrays (N,) (see ``MagNavEnv``'s docstring)."""
         o, d, s = raw
         info = {k: (o if src == "o" else d)[:, col] for k, src, col in INFO_COLUMNS}
-        info["regime"] = d[:, P.D_REG].astype(np.int64)
+        info["regime"] = d[:, P.D_REGIME].astype(np.int64)
         info["state"] = s
         info["step_log"] = d
         info["lost"] = o[:, _O_LOST] != 0.0
@@ -445,7 +445,7 @@ class MagNavCore:
         # NumPy scalars (np.float64, np.int64, np.bool_), as Gymnasium's own envs and the libraries that read
         # info (torchrl) expect; indexing an array gives them directly
         info = {k: (o if src == "o" else d)[col] for k, src, col in INFO_COLUMNS}
-        info["regime"] = np.int64(d[P.D_REG])
+        info["regime"] = np.int64(d[P.D_REGIME])
         info["state"] = s
         info["step_log"] = d
         info["lost"] = o[_O_LOST] != 0.0

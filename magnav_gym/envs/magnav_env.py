@@ -31,7 +31,7 @@ class MagNavEnv(gym.Env):
     A 20 mm cubic permanent magnet 22.5 mm below the MO centre is moved along the channel axis x and tilted
     about the y axis by two DC-motor drives; its field gradient drags the MO (Guerra et al., "Low-Load
     endoluminal navigation with a magnetically actuated medical soft microrobot", Front. Med. Technol.
-    2026; model reconstructed in MODEL.md). The task: make the MO follow a reference x*(t) while pressing it
+    2026; model reconstructed in ``docs/model.md``). The task: make the MO follow a reference x*(t) while pressing it
     against the wall as little as possible -- the normal force N is both a reward penalty and a safety cost.
 
     Frames: x along the channel, z up (the wall normal), y = z x x; the wall is at z = 0. Units are SI
@@ -93,8 +93,8 @@ class MagNavEnv(gym.Env):
 
     ## Rewards
 
-    ``r = tracking + normal_force + action_rate`` (``envs/reward.py``), with the integrals taken over the
-    physics substeps of the step (T_c = control period):
+    ``r = tracking + normal_force + action_rate + lost + excess`` (``envs/reward.py``), with the integrals
+    taken over the physics substeps of the step (T_c = control period):
 
     * ``tracking = -1.0 * (1/T_c) int ((x* - x) / 1 mm)^2 dt``
     * ``normal_force = -0.5 * (1/T_c) int (N / 1 uN)^2 dt``
@@ -102,9 +102,15 @@ class MagNavEnv(gym.Env):
     * ``lost = -w_l * (frames left in the horizon)``, once, when the MO is lost (``reward.lost_weight``,
       0 in MagNav-v0: with rewards that are all negative, set it when training, or losing the MO ends an
       episode's penalties early and an agent learns to do it)
+    * ``excess = -w_c * cost`` (``reward.cost_weight``, 0 by default: the cost is then only reported)
 
-    Each term is in ``info["reward/<name>"]``. ``info["cost"]`` is the mean excess of N over
-    N_max = 3 uN during the step, in uN (the safety cost, for constrained RL).
+    Each term is in ``info["reward/<name>"]``. ``info["cost"]`` = (1/T_c) int max(0, N - N_limit) dt / N_s,
+    the mean excess of N over ``reward.normal_limit`` (3 uN, the paper's N_max; 1 uN in MagNav-LowLoad-v0)
+    during the step, in units of N_s = ``reward.normal_scale`` x the profile's force scale, i.e. in uN in
+    Profile P and in units of about 100 uN in Profile R. The safety cost for constrained RL (the 6-tuple
+    step of safety-gymnasium: ``magnav_gym.wrappers.CostStepWrapper``; the episode budget:
+    ``env.unwrapped.cost_budget``). Per step, a good controller scores O(1) (mode 3: about -2 per step
+    in MagNav-v0); a random policy about -260 (the reference scores per task are in the README).
 
     ## Starting State
 
@@ -116,7 +122,9 @@ class MagNavEnv(gym.Env):
 
     * Termination: the MO is lost (|x - x_m| > 20 mm, ``info["lost"]``), or the state became non-finite
       (``info["nonfinite"]``).
-    * Truncation: the horizon (12 s = 360 steps at 30 Hz in the default scenario).
+    * Truncation: the scenario's horizon (12 s = 360 steps at 30 Hz in MagNav-v0; each registered task's
+      ``max_episode_steps`` equals its horizon, and a registered limit shorter than an overridden horizon is
+      warned about; ``info["metrics"]`` comes at either end).
 
     ## Info
 
@@ -124,14 +132,27 @@ class MagNavEnv(gym.Env):
     ``regime`` (0 rest, 1 slide, 2 roll, 3 roll with slip), ``x_ref``, ``state`` (true state, layout
     ``physics.plant.STATE_FIELDS``), ``step_log`` (the step's row of ``DIAG_FIELDS``, input of
     ``metrics.compute``), ``lost``, ``nonfinite``; at the end of an episode ``metrics`` (``metrics.KEYS``).
-    ``reset`` returns ``perturbation`` (the sampled parameter values) and ``reference``.
+    Values are NumPy scalars. ``reset`` returns ``perturbation`` (the sampled parameter values),
+    ``reference`` (the reference row, ``physics.reference``) and ``state``.
+
+    ## Registered tasks
+
+    | id | setting (``configs/tasks/``) | steps |
+    |----|------------------------------|-------|
+    | MagNav-v0 | the paper's Monte Carlo setting: x* = 18 mm sin(2 pi 0.25 t), Table 1 perturbations | 360 |
+    | MagNav-Table4-v0 | Table 4's reference x* = -30 mm sin(1.26 t), Table 1 perturbations | 360 |
+    | MagNav-Bench-v0 | the bench reference x* = -18 mm sin(0.62 t), two periods | 609 |
+    | MagNav-Random-v0 | a reference drawn per episode from the training families | 360 |
+    | MagNav-Robust-v0 | Monte Carlo reference, sigma 0.3 perturbations, 2x camera noise, 1 frame latency | 360 |
+    | MagNav-ProfileR-v0 | Profile R (physical, forces x100) with Kelvin-Voigt contact | 360 |
+    | MagNav-LowLoad-v0 | Monte Carlo setting with a 1 uN normal-force limit; cost budget 1 per episode | 360 |
 
     ## Arguments
 
     ```python
     import gymnasium as gym, magnav_gym
     env = gym.make("MagNav-v0")                                  # Profile P, Table 1 Monte Carlo scenario
-    env = gym.make("MagNav-v0", scenario="sim", profile="R")     # presets: mc, sim, bench, random
+    env = gym.make("MagNav-v0", scenario="sim", profile="R")     # presets: scenarios.SCENARIOS
     env = gym.make("MagNav-v0", config="configs/env/mc.yaml")    # a YAML config (strict keys)
     env = gym.make("MagNav-v0", overrides={"plant.sensor.latency_frames": 1, "action.mode": "incremental"})
     env.reset(seed=0, options={"perturbation": {"contact.rolling_k0": 1.2e-4}})  # replay a fixed plant
@@ -142,7 +163,12 @@ class MagNavEnv(gym.Env):
 
     ## Version History
 
-    * v0: initial release (Profile P default; constraint contact; DC drives; 30 Hz camera).
+    * v0: initial release (Profile P default; constraint contact; DC drives; 30 Hz camera). Since then,
+      without changing any number of v0's default setting: registered tasks with horizon-consistent time
+      limits; reference shapes and families; the relative observation frame, camera history and latency of
+      any length; the ``lost`` and ``excess`` reward terms (0 by default); NumPy info values; the camera
+      noise of a reset is drawn from the env's own stream (in 0.1.0 a reset could shift later frames onto
+      another env's noise: trained policies of 0.1.0 saw slightly different noise; evaluations did not).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
@@ -217,8 +243,8 @@ class MagNavEnv(gym.Env):
 
         c, p = self.core, self.core.params[0]
         s, d = c.state[0], c.diag[0]
-        return render_frame(x=s[P.S_X], x_m=s[P.S_XM], theta_m=s[P.S_TH], x_ref=d[P.D_XREF],
-                            normal_force=d[P.D_N], force_x=d[P.D_FMX], force_z=d[P.D_FMZ],
+        return render_frame(x=s[P.S_X], x_m=s[P.S_X_M], theta_m=s[P.S_THETA_M], x_ref=d[P.D_X_REF],
+                            normal_force=d[P.D_N], force_x=d[P.D_F_MX], force_z=d[P.D_F_MZ],
                             n_limit=c.n_limit, force_scale=1e-6 * c.force_scale, radius=p.mo.radius,
-                            magnet_side=p.magnet.side_z, depth=p.magnet.depth, regime=int(d[P.D_REG]),
+                            magnet_side=p.magnet.side_z, depth=p.magnet.depth, regime=int(d[P.D_REGIME]),
                             t=s[P.S_T])

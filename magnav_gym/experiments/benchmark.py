@@ -264,7 +264,7 @@ def mode3_sweep(task: Task, seeds: list[int], quick: bool = False, progress: boo
 def benchmark(learned: dict[str, str | Path] | None = None, *, scripted=SCRIPTED, suite: str | Path | None = None,
               tasks: list[str] | None = None, trials: int | None = None, quick: bool = False,
               out: str | Path | None = None, sweep: bool = True, progress: bool = True,
-              quiet: bool = False) -> Path:
+              quiet: bool = False, seed: int | None = None) -> Path:
     """Run every controller on every task of the suite and write the report (see the module docstring).
 
     learned: recipe name -> a shipped recipe folder, a run folder, or a glob of run folders (one per
@@ -279,6 +279,8 @@ def benchmark(learned: dict[str, str | Path] | None = None, *, scripted=SCRIPTED
 
     t_start = time.perf_counter()
     su = load_suite(suite)
+    if seed is not None:
+        su = dataclasses.replace(su, seed=int(seed))
     chosen = [su.task(t) for t in tasks] if tasks else list(su.tasks)
     n = trials or (50 if quick else su.trials)
     if not 2 <= n <= 100_000:

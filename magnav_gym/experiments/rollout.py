@@ -56,7 +56,7 @@ def rollout(policy, config: EnvConfig | dict | str | None, seeds: list[int], *, 
         if record:
             s = info["state"]
             for k, v in (("t", s[:, P.S_T]), ("x_ref", info["x_ref"]), ("x", s[:, P.S_X]),
-                         ("x_m", s[:, P.S_XM]), ("theta_m", s[:, P.S_TH]), ("N", info["normal_force_max"]),
+                         ("x_m", s[:, P.S_X_M]), ("theta_m", s[:, P.S_THETA_M]), ("N", info["normal_force_max"]),
                          ("x_cam", venv.core.observed_camera()[:, 0]), ("regime", info["regime"])):
                 traces[k].append(np.where(done, np.nan, v))
         ended = (term | trunc) & ~done

@@ -5,11 +5,13 @@ Sign conventions (MODEL.md §1.2): F_fr is the tangential force of the wall on t
 the centre is -r F_fr. Rolling without slip is v_s = x' - r phi' = 0. The translational resultant without
 dry friction is F_a = F_mx + F_dx; the viscous torque T_a = T_d.
 
-Regimes (stored state): REST (x' = phi' = 0), ROLL (v_s = 0), SLIP (v_s != 0). SLIP is reported as the
-paper's regime 2 (sliding without rolling) when phi' = 0, and as regime 4 (rolling with slip) otherwise.
+Regimes: one enumeration, the paper's four (``REGIME_NAMES``), stored in the state and reported in the
+diagnostics and ``info["regime"]`` alike: REST (x' = phi' = 0), SLIDE (v_s != 0, phi' = 0: sliding without
+rolling), ROLL (v_s = 0), ROLL_SLIP (v_s != 0, phi' != 0). The step logic has three branches, rest, roll
+and slip (SLIDE or ROLL_SLIP, which one decided by phi' at the end of the step).
 
 With Profile P, k_r / r = 0.11-0.21 < k_frS = 0.25: the MO breaks away by rolling and essentially never
-slides (MODEL.md §1.8). SLIP is exercised by parameter sets with k_r / r > k_frS (tests do this).
+slides (MODEL.md §1.8). The slip branch is exercised by parameter sets with k_r / r > k_frS (tests do this).
 """
 
 from __future__ import annotations
@@ -18,30 +20,15 @@ import numba as nb
 
 _FM = {'nsz', 'arcp', 'contract', 'afn', 'reassoc'}
 
-REST = 0
-ROLL = 1
-SLIP = 2
-
-# the paper's four regimes, as reported in diagnostics and info["regime"]
-REGIME_REST = 0  # (1) stationary
-REGIME_SLIDE = 1  # (2) sliding without rolling
-REGIME_ROLL = 2  # (3) pure rolling
-REGIME_ROLL_SLIP = 3  # (4) rolling with slip
+# the paper's four regimes (state, diagnostics and info["regime"])
 REGIME_NAMES = ("rest", "slide", "roll", "roll_slip")
+REST, SLIDE, ROLL, ROLL_SLIP = range(4)  # (1) stationary, (2) sliding without rolling, (3) pure rolling,
+#                                          (4) rolling with slip
 
 
 @nb.njit(cache=True, fastmath=_FM, inline="always")
 def _sgn(v):
     return 1.0 if v > 0.0 else (-1.0 if v < 0.0 else 0.0)
-
-
-@nb.njit(cache=True, fastmath=_FM, inline="always")
-def reported_regime(regime, phid):
-    if regime == REST:
-        return REGIME_REST
-    if regime == ROLL:
-        return REGIME_ROLL
-    return REGIME_SLIDE if phid == 0.0 else REGIME_ROLL_SLIP
 
 
 @nb.njit(cache=True, fastmath=_FM, inline="always")
@@ -93,7 +80,7 @@ def mo_tangential_step(x, xd, phi, phid, regime, f_a, t_a, n, m, inertia, r, k_s
         if m_roll / r <= k_s * n:
             regime = ROLL
         else:
-            regime = SLIP
+            regime = SLIDE  # the slip branch below
     slip_dir = 0.0
     if regime == ROLL:
         sigma = _sgn(xd)
@@ -106,9 +93,9 @@ def mo_tangential_step(x, xd, phi, phid, regime, f_a, t_a, n, m, inertia, r, k_s
             if xd_new * sigma <= 0.0:  # would reverse within the step: static again
                 return x, 0.0, phi, 0.0, REST, f_fr
             return x + h * xd_new, xd_new, phi + h * xd_new / r, xd_new / r, ROLL, f_fr
-        regime = SLIP
+        regime = SLIDE  # the slip branch below
         slip_dir = -_sgn(f_fr)  # the contact point slides against the saturated friction
-    # SLIP: kinetic friction opposes the slip velocity
+    # slip (SLIDE or ROLL_SLIP): kinetic friction opposes the slip velocity
     vs = xd - r * phid
     if slip_dir == 0.0:  # not just broken out of ROLL (there vs is only round-off)
         slip_dir = _sgn(vs) if vs != 0.0 else _sgn(f_a)
@@ -132,7 +119,7 @@ def mo_tangential_step(x, xd, phi, phid, regime, f_a, t_a, n, m, inertia, r, k_s
         if xd_new == 0.0:
             return x, 0.0, phi, 0.0, REST, f_fr
         return x + h * xd_new, xd_new, phi + h * phid_new, phid_new, ROLL, f_fr
-    return x + h * xd_new, xd_new, phi + h * phid_new, phid_new, SLIP, f_fr
+    return x + h * xd_new, xd_new, phi + h * phid_new, phid_new, SLIDE if phid_new == 0.0 else ROLL_SLIP, f_fr
 
 
 def rolling_threshold(n: float, params) -> float:

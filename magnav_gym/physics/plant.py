@@ -11,7 +11,7 @@ so metrics do not depend on the control rate.
 
 Arrays (float64, batch first):
 
-* ``state``   (N, len(STATE_FIELDS))  -- see ``STATE_FIELDS``; ``regime`` is REST/ROLL/SLIP as a float.
+* ``state``   (N, len(STATE_FIELDS))  -- see ``STATE_FIELDS``; ``regime`` is a ``contact.REGIME_NAMES`` index as a float.
 * ``command`` (N, 2)                  -- drive setpoints (x_m_ref [m], theta_ref [rad]), held over the frame.
 * ``packed``  (N, len(PARAM_FIELDS))  -- ``pack_params`` of one ``PlantParams`` per plant (a batch of
   parameters is domain randomisation).
@@ -32,7 +32,7 @@ import numpy as np
 
 from ..params import PlantParams
 from . import contact as _c
-from .contact import kelvin_voigt_step, mo_tangential_step, normal_constraint, reported_regime
+from .contact import kelvin_voigt_step, mo_tangential_step, normal_constraint
 from .drive import dc_motor_advance, dc_motor_coefficients, lag_step, position_controller
 from .reference import N_REF_COMPONENTS, REFERENCE_FIELDS, SHAPE0, empty_rows, shapes_at  # noqa: F401
 from .forces import (DRAG_LINEAR, DRAG_SCHILLER_NAUMANN, NO_CELL, ForceTable, cell_value, drag_coefficient,
@@ -41,12 +41,15 @@ from .forces import (DRAG_LINEAR, DRAG_SCHILLER_NAUMANN, NO_CELL, ForceTable, ce
 
 STATE_FIELDS = ("x", "x_dot", "z", "z_dot", "phi", "phi_dot", "x_m", "x_m_dot", "i_x", "theta_m",
                 "theta_m_dot", "i_theta", "regime", "t")
-(S_X, S_XD, S_Z, S_ZD, S_PHI, S_PHID, S_XM, S_XMD, S_IX, S_TH, S_THD, S_ITH, S_REG, S_T) = range(14)
-
+# index constants: <prefix>_<FIELD NAME IN CAPITALS>, one per entry of the field tuple, in its order
+# (tests/test_plant_layout.py checks every constant against its field's name)
+(S_X, S_X_DOT, S_Z, S_Z_DOT, S_PHI, S_PHI_DOT, S_X_M, S_X_M_DOT, S_I_X, S_THETA_M, S_THETA_M_DOT, S_I_THETA,
+ S_REGIME, S_T) = range(len(STATE_FIELDS))
 
 DIAG_FIELDS = ("e2_int", "e_abs_max", "N2_int", "N_max", "N_over_time", "N_excess_int", "N", "F_mx",
                "F_mz", "F_fr", "regime", "rest_time", "x_ref")
-(D_E2, D_EMAX, D_N2, D_NMAX, D_NOVER, D_NEXC, D_N, D_FMX, D_FMZ, D_FFR, D_REG, D_REST, D_XREF) = range(13)
+(D_E2_INT, D_E_ABS_MAX, D_N2_INT, D_N_MAX, D_N_OVER_TIME, D_N_EXCESS_INT, D_N, D_F_MX, D_F_MZ, D_F_FR, D_REGIME,
+ D_REST_TIME, D_X_REF) = range(len(DIAG_FIELDS))
 
 PARAM_FIELDS = (
     "mass", "inertia", "radius", "weight", "force_constant", "half_x", "half_y", "half_z", "y_offset",
@@ -58,12 +61,14 @@ PARAM_FIELDS = (
     "th_L", "th_R", "th_ke", "th_km", "th_eta", "th_J", "th_b", "th_ratio", "th_kp", "th_kd",
     "u_max", "x_min", "x_max", "tau_lag", "force_model", "n_limit", "el_const",
 )
-(P_M, P_J, P_R, P_W, P_FC, P_A, P_B, P_C, P_Y0, P_ZM, P_D,
- P_MU, P_BETA0, P_DMIN, P_NU, P_RHOF, P_LAW, P_SHEAR, P_NFLOW, P_UREF, P_EPSU,
- P_CONTACT, P_KC, P_CC, P_WALL, P_KS, P_KD, P_B1N, P_B3N, P_KR0, P_GAMMA,
- P_DRIVE, P_XL, P_XR, P_XKE, P_XKM, P_XETA, P_XJ, P_XB, P_XRATIO, P_XKP, P_XKD,
- P_TL, P_TR, P_TKE, P_TKM, P_TETA, P_TJ, P_TB, P_TRATIO, P_TKP, P_TKD,
- P_UMAX, P_XMIN, P_XMAX, P_TAU, P_FMODEL, P_NLIM, P_EL) = range(len(PARAM_FIELDS))
+(P_MASS, P_INERTIA, P_RADIUS, P_WEIGHT, P_FORCE_CONSTANT, P_HALF_X, P_HALF_Y, P_HALF_Z, P_Y_OFFSET, P_MAGNET_Z,
+ P_DEPTH,
+ P_DRAG_MU, P_DRAG_BETA0, P_DRAG_MIN_GAP, P_FLUID_VELOCITY, P_FLUID_DENSITY, P_DRAG_LAW, P_SHEAR, P_FLOW_INDEX,
+ P_U_REF, P_EPS_U,
+ P_CONTACT_MODEL, P_K_C, P_C_C, P_WALL_Z, P_K_S, P_K_D, P_B1N, P_B3N, P_K_R0, P_GAMMA,
+ P_DRIVE_MODEL, P_X_L, P_X_R, P_X_KE, P_X_KM, P_X_ETA, P_X_J, P_X_B, P_X_RATIO, P_X_KP, P_X_KD,
+ P_TH_L, P_TH_R, P_TH_KE, P_TH_KM, P_TH_ETA, P_TH_J, P_TH_B, P_TH_RATIO, P_TH_KP, P_TH_KD,
+ P_U_MAX, P_X_MIN, P_X_MAX, P_TAU_LAG, P_FORCE_MODEL, P_N_LIMIT, P_EL_CONST) = range(len(PARAM_FIELDS))
 
 CONTACT_CONSTRAINT, CONTACT_KV = 0, 1
 DRIVE_DC, DRIVE_LAG = 0, 1
@@ -129,9 +134,9 @@ def initial_state(params: PlantParams, n: int = 1, x0: float = 0.0, x_m0: float 
     s = np.zeros((n, len(STATE_FIELDS)))
     s[:, S_X] = x0
     s[:, S_Z] = params.contact.wall_z + params.mo.radius
-    s[:, S_XM] = x_m0
-    s[:, S_TH] = theta0
-    s[:, S_REG] = _c.REST
+    s[:, S_X_M] = x_m0
+    s[:, S_THETA_M] = theta0
+    s[:, S_REGIME] = _c.REST
     return s
 
 
@@ -170,24 +175,24 @@ def _advance_model(i, state, cmd, prm, ref, tdata, tmeta, diag, n_sub, h, dc, ta
     branches in the substep loop)."""
     p = prm[i]
     x = state[i, S_X]
-    xd = state[i, S_XD]
+    xd = state[i, S_X_DOT]
     z = state[i, S_Z]
-    zd = state[i, S_ZD]
+    zd = state[i, S_Z_DOT]
     phi = state[i, S_PHI]
-    phid = state[i, S_PHID]
-    xm = state[i, S_XM]
-    xmd = state[i, S_XMD]
-    ix = state[i, S_IX]
-    th = state[i, S_TH]
-    thd = state[i, S_THD]
-    ith = state[i, S_ITH]
-    regime = int(state[i, S_REG])
+    phid = state[i, S_PHI_DOT]
+    xm = state[i, S_X_M]
+    xmd = state[i, S_X_M_DOT]
+    ix = state[i, S_I_X]
+    th = state[i, S_THETA_M]
+    thd = state[i, S_THETA_M_DOT]
+    ith = state[i, S_I_THETA]
+    regime = int(state[i, S_REGIME])
     t = state[i, S_T]
     xm_ref = cmd[i, 0]
     th_ref = cmd[i, 1]
-    m = p[P_M]
-    r = p[P_R]
-    n_lim = p[P_NLIM]
+    m = p[P_MASS]
+    r = p[P_RADIUS]
+    n_lim = p[P_N_LIMIT]
     e2 = 0.0
     emax = 0.0
     n2 = 0.0
@@ -219,17 +224,17 @@ def _advance_model(i, state, cmd, prm, ref, tdata, tmeta, diag, n_sub, h, dc, ta
         gc = 3.0 * (xb - xa) - (2.0 * va + vb) * span
         gd = 2.0 * (xa - xb) + (va + vb) * span
     k_sub = 0
-    cx = dc_motor_coefficients(h, p[P_XL], p[P_XR], p[P_XKE], p[P_XKM], p[P_XETA], p[P_XJ], p[P_XB],
-                               p[P_XRATIO])
-    ct = dc_motor_coefficients(h, p[P_TL], p[P_TR], p[P_TKE], p[P_TKM], p[P_TETA], p[P_TJ], p[P_TB],
-                               p[P_TRATIO])
-    kpx, kdx, kpt, kdt, umax, tau = p[P_XKP], p[P_XKD], p[P_TKP], p[P_TKD], p[P_UMAX], p[P_TAU]
-    xmin, xmax = p[P_XMIN], p[P_XMAX]
-    fc, y0, zm, ha, hb, hc = p[P_FC], p[P_Y0], p[P_ZM], p[P_A], p[P_B], p[P_C]
-    wall, beta0, dmin, nu, mu = p[P_WALL], p[P_BETA0], p[P_DMIN], p[P_NU], p[P_MU]
-    nflow, uref, epsu, rhof = p[P_NFLOW], p[P_UREF], p[P_EPSU], p[P_RHOF]
-    weight, kc, cc, el = p[P_W], p[P_KC], p[P_CC], p[P_EL]
-    inertia, ks, kd, b1n, b3n, kr0, gamma = p[P_J], p[P_KS], p[P_KD], p[P_B1N], p[P_B3N], p[P_KR0], p[P_GAMMA]
+    cx = dc_motor_coefficients(h, p[P_X_L], p[P_X_R], p[P_X_KE], p[P_X_KM], p[P_X_ETA], p[P_X_J], p[P_X_B],
+                               p[P_X_RATIO])
+    ct = dc_motor_coefficients(h, p[P_TH_L], p[P_TH_R], p[P_TH_KE], p[P_TH_KM], p[P_TH_ETA], p[P_TH_J], p[P_TH_B],
+                               p[P_TH_RATIO])
+    kpx, kdx, kpt, kdt, umax, tau = p[P_X_KP], p[P_X_KD], p[P_TH_KP], p[P_TH_KD], p[P_U_MAX], p[P_TAU_LAG]
+    xmin, xmax = p[P_X_MIN], p[P_X_MAX]
+    fc, y0, zm, ha, hb, hc = p[P_FORCE_CONSTANT], p[P_Y_OFFSET], p[P_MAGNET_Z], p[P_HALF_X], p[P_HALF_Y], p[P_HALF_Z]
+    wall, beta0, dmin, nu, mu = p[P_WALL_Z], p[P_DRAG_BETA0], p[P_DRAG_MIN_GAP], p[P_FLUID_VELOCITY], p[P_DRAG_MU]
+    nflow, uref, epsu, rhof = p[P_FLOW_INDEX], p[P_U_REF], p[P_EPS_U], p[P_FLUID_DENSITY]
+    weight, kc, cc, el = p[P_WEIGHT], p[P_K_C], p[P_C_C], p[P_EL_CONST]
+    inertia, ks, kd, b1n, b3n, kr0, gamma = p[P_INERTIA], p[P_K_S], p[P_K_D], p[P_B1N], p[P_B3N], p[P_K_R0], p[P_GAMMA]
     cell = NO_CELL  # the force table's bilinear patch around the MO, kept while it stays in the cell
     for _ in range(n_sub):
         # 1. drives -> magnet pose
@@ -307,44 +312,44 @@ def _advance_model(i, state, cmd, prm, ref, tdata, tmeta, diag, n_sub, h, dc, ta
         if regime == _c.REST:
             rest += h
     state[i, S_X] = _flush(x)
-    state[i, S_XD] = _flush(xd)
+    state[i, S_X_DOT] = _flush(xd)
     state[i, S_Z] = _flush(z)
-    state[i, S_ZD] = _flush(zd)
+    state[i, S_Z_DOT] = _flush(zd)
     state[i, S_PHI] = _flush(phi)
-    state[i, S_PHID] = _flush(phid)
-    state[i, S_XM] = _flush(xm)
-    state[i, S_XMD] = _flush(xmd)
-    state[i, S_IX] = _flush(ix)
-    state[i, S_TH] = _flush(th)
-    state[i, S_THD] = _flush(thd)
-    state[i, S_ITH] = _flush(ith)
-    state[i, S_REG] = regime
+    state[i, S_PHI_DOT] = _flush(phid)
+    state[i, S_X_M] = _flush(xm)
+    state[i, S_X_M_DOT] = _flush(xmd)
+    state[i, S_I_X] = _flush(ix)
+    state[i, S_THETA_M] = _flush(th)
+    state[i, S_THETA_M_DOT] = _flush(thd)
+    state[i, S_I_THETA] = _flush(ith)
+    state[i, S_REGIME] = regime
     state[i, S_T] = t
     d = diag[i]
-    d[D_E2] = e2
-    d[D_EMAX] = emax
-    d[D_N2] = n2
-    d[D_NMAX] = nmax
-    d[D_NOVER] = nover
-    d[D_NEXC] = nexc
+    d[D_E2_INT] = e2
+    d[D_E_ABS_MAX] = emax
+    d[D_N2_INT] = n2
+    d[D_N_MAX] = nmax
+    d[D_N_OVER_TIME] = nover
+    d[D_N_EXCESS_INT] = nexc
     d[D_N] = n
-    d[D_FMX] = fmx
-    d[D_FMZ] = fmz
-    d[D_FFR] = ffr
-    d[D_REG] = reported_regime(regime, phid)
-    d[D_REST] = rest
-    d[D_XREF] = xr
+    d[D_F_MX] = fmx
+    d[D_F_MZ] = fmz
+    d[D_F_FR] = ffr
+    d[D_REGIME] = regime
+    d[D_REST_TIME] = rest
+    d[D_X_REF] = xr
 
 
 @nb.njit(cache=True, fastmath=_FM)
 def _advance_one(i, state, cmd, prm, ref, tdata, tmeta, diag, n_sub, h):
     p = prm[i]
-    dc = p[P_DRIVE] == DRIVE_DC
-    table = p[P_FMODEL] == FORCE_TABLE
-    constraint = p[P_CONTACT] == CONTACT_CONSTRAINT
-    law = int(p[P_LAW])
+    dc = p[P_DRIVE_MODEL] == DRIVE_DC
+    table = p[P_FORCE_MODEL] == FORCE_TABLE
+    constraint = p[P_CONTACT_MODEL] == CONTACT_CONSTRAINT
+    law = int(p[P_DRAG_LAW])
     shear = p[P_SHEAR] != 0.0
-    electro = p[P_EL] != 0.0
+    electro = p[P_EL_CONST] != 0.0
     if dc and table and constraint and law == DRAG_LINEAR and not shear and not electro:
         # the default model (both profiles but R's drag law), compiled with its switches as constants
         _advance_model(i, state, cmd, prm, ref, tdata, tmeta, diag, n_sub, h, True, True, True, DRAG_LINEAR,
