@@ -42,7 +42,7 @@ class ConfigError(ValueError):
 @dataclass(frozen=True)
 class TerminationParams:
     lost_distance: float = field(default=0.02, metadata={
-        "unit": "m", "doc": "terminate when |x - x_m| exceeds it: the magnet has lost the MO (MODEL.md §5.7)"})
+        "unit": "m", "doc": "terminate when |x - x_m| exceeds it: the magnet has lost the MO (docs/model.md §5.7)"})
     initial_theta: float = field(default=0.0, metadata={"unit": "rad", "doc": "magnet tilt at reset"})
 
     def validate(self) -> None:
@@ -206,6 +206,8 @@ def to_dict(obj) -> Any:
 def _merge(base: dict, over: Mapping, path: str) -> dict:
     out = dict(base)
     for k, v in over.items():
+        if isinstance(out.get(k), dict) and not isinstance(v, Mapping):
+            raise ConfigError(f"{path}.{k}: expected a mapping of fields, got {v!r}")
         if isinstance(v, Mapping) and isinstance(out.get(k), dict):
             out[k] = _merge(out[k], v, f"{path}.{k}")
         else:
@@ -263,6 +265,10 @@ def make_config(config: EnvConfig | Mapping | str | os.PathLike | None = None, *
     except ParameterError as exc:
         raise ConfigError(str(exc)) from None
     raw["profile"] = prof.upper()
+    for part in ("plant", "scenario"):
+        if raw.get(part) is not None and not isinstance(raw[part], Mapping):
+            raise ConfigError(f"{part}: expected a mapping of {part} fields (or a preset name for scenario), "
+                              f"got {raw[part]!r}")
     raw["plant"] = _merge(base_plant, raw.get("plant") or {}, "plant")
     raw["scenario"] = _merge(base_scen, raw.get("scenario") or {}, "scenario")
     return from_dict(EnvConfig, raw)

@@ -4,13 +4,13 @@ Every field carries its unit and its source in ``dataclasses.fields(...)[i].meta
 
 * ``paper T1`` / ``paper T3`` -- Table 1 / Table 3 of Guerra et al. (2026);
 * ``std: ...`` -- a textbook or literature value;
-* ``reconstructed: ...`` -- not recoverable from the paper; the reason is given (see ``MODEL.md`` §2, §4).
+* ``reconstructed: ...`` -- not recoverable from the paper; the reason is given (see ``docs/model.md`` §2, §4).
 
 Only primitives are stored. Derived quantities (volume, inertia, net weight, effective susceptibility,
 viscosity, substep, ...) are properties, so they can never disagree with the primitives they come from.
 Angles are radians, lengths metres, forces newtons.
 
-Two profiles are built in (MODEL.md §0): ``"P"`` (paper-faithful, the default) and ``"R"`` (physically
+Two profiles are built in (docs/model.md §0): ``"P"`` (paper-faithful, the default) and ``"R"`` (physically
 consistent, forces about 100x larger).
 """
 
@@ -22,7 +22,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-MU0 = 4e-7 * math.pi  # vacuum permeability used everywhere (MODEL.md §1.3 note ii)
+MU0 = 4e-7 * math.pi  # vacuum permeability used everywhere (docs/model.md §1.3 note ii)
 G0 = 9.81  # m/s^2, std
 MAX_LATENCY_FRAMES = 300  # camera latency cap (10 s at 30 Hz): bounds the env's camera buffer
 
@@ -63,7 +63,7 @@ def _choice(obj: Any, name: str, options: tuple[str, ...]) -> None:
 
 @dataclass(frozen=True)
 class MagnetParams:
-    """The cubic permanent magnet and its fixed offsets from the MO (MODEL.md §1.1, §1.3)."""
+    """The cubic permanent magnet and its fixed offsets from the MO (docs/model.md §1.1, §1.3)."""
 
     side_x: float = _p(0.02, "m", "paper T3", "full edge length along the magnet's x")
     side_y: float = _p(0.02, "m", "paper T3", "full edge length along the magnet's y")
@@ -73,9 +73,9 @@ class MagnetParams:
         "uniform magnetisation M along the magnet's z; polarisation J = mu0*M (C10: weak, but it is what "
         "gives the paper's micro-newton forces)")
     depth: float = _p(
-        0.0225, "m", "reconstructed: MODEL.md §3.2, gives the paper's uN force scale",
+        0.0225, "m", "reconstructed: docs/model.md §3.2, gives the paper's uN force scale",
         "vertical distance d from the magnet centre up to the MO centre in contact")
-    y_offset: float = _p(0.0, "m", "reconstructed: planar model needs F_y = 0 (MODEL.md §1.4)",
+    y_offset: float = _p(0.0, "m", "reconstructed: planar model needs F_y = 0 (docs/model.md §1.4)",
                          "lateral offset y_0 of the magnet centre")
 
     def __post_init__(self) -> None:
@@ -102,7 +102,7 @@ class MagnetParams:
 
 @dataclass(frozen=True)
 class MOParams:
-    """The soft magnetic sphere (MODEL.md §1.4, §1.10, C1, C2)."""
+    """The soft magnetic sphere (docs/model.md §1.4, §1.10, C1, C2)."""
 
     radius: float = _p(1.0e-3, "m", "paper T3")
     mass: float = _p(
@@ -115,7 +115,7 @@ class MOParams:
         False, "-", "std: sphere demag factor 1/3; off by default to stay paper-faithful (§1.4)",
         "use chi_e = chi/(1 + chi/3)")
     charge: float = _p(0.0, "C", "paper Eq. 7: electrostatics estimated at 1e-12-1e-13 N and excluded; "
-                       "a switch with q_e = 0 by default (MODEL.md §1.9)")
+                       "a switch with q_e = 0 by default (docs/model.md §1.9)")
 
     def __post_init__(self) -> None:
         self.validate()
@@ -145,7 +145,7 @@ class MOParams:
 
 @dataclass(frozen=True)
 class FluidParams:
-    """Fluid and drag (MODEL.md §1.5, C6, C16)."""
+    """Fluid and drag (docs/model.md §1.5, C6, C16)."""
 
     density: float = _p(1000.0, "kg/m^3", "reconstructed: water-like bench fluid (1060 for blood)")
     drag_coefficient: float = _p(
@@ -177,7 +177,7 @@ class FluidParams:
 
 @dataclass(frozen=True)
 class ContactParams:
-    """Wall contact, dry friction and rolling resistance (MODEL.md §1.6-1.8, §1.11, C5, C14, C15)."""
+    """Wall contact, dry friction and rolling resistance (docs/model.md §1.6-1.8, §1.11, C5, C14, C15)."""
 
     model: str = _p("constraint", "-", "reconstructed: 'constraint' (z held on the wall, N from the "
                     "vertical balance) or 'kelvin_voigt' (paper Eq. 9, integrated implicitly)")
@@ -211,7 +211,7 @@ class ContactParams:
 
     @property
     def stribeck_b1_per_newton(self) -> float:
-        """b1 / N = 1.5 delta_S k_frD / v*  (s/m), MODEL.md §1.6."""
+        """b1 / N = 1.5 delta_S k_frD / v*  (s/m), docs/model.md §1.6."""
         return 1.5 * self.stribeck_depth * self.dynamic_friction / self.stribeck_speed
 
     @property
@@ -222,7 +222,7 @@ class ContactParams:
 
 @dataclass(frozen=True)
 class DriveParams:
-    """The two magnet drives (paper Eq. 10, Table 3; missing mechanics reconstructed, MODEL.md §1.12)."""
+    """The two magnet drives (paper Eq. 10, Table 3; missing mechanics reconstructed, docs/model.md §1.12)."""
 
     model: str = _p("dc", "-", "'dc' (Eq. 10 DC motors with inductance under PD position control) or "
                     "'lag' (first-order lag with per-step gain couple_c, C18)")
@@ -290,7 +290,7 @@ class DriveParams:
 
 @dataclass(frozen=True)
 class SensorParams:
-    """Camera and encoders (MODEL.md §1.13)."""
+    """Camera and encoders (docs/model.md §1.13)."""
 
     camera_rate: float = _p(30.0, "Hz", "paper Sec. 2.3 (28-30 Hz); also the control rate")
     position_noise: float = _p(5e-5, "m", "paper T1 sigma_x")
@@ -317,18 +317,19 @@ class SensorParams:
 
 @dataclass(frozen=True)
 class NumericsParams:
-    """Integration and force evaluation (MODEL.md §1.4, §1.15)."""
+    """Integration and force evaluation (docs/model.md §1.4, §1.15)."""
 
     max_substep: float = _p(
-        2e-4, "s", "measured: MODEL.md §1.15 proposes 1e-4 s; with the implicit drive update the metrics "
+        2e-4, "s", "measured: docs/model.md §1.15 proposes 1e-4 s; with the implicit drive update the metrics "
         "change < 0.8 % from 2e-4 to 1e-4 s (tests/test_metrics.py), so 2e-4 s halves the cost",
         "upper bound of the physics substep; the substep is control_period / ceil(control_period / max_substep)")
     force_model: str = _p(
         "table", "-", "reconstructed: 'table' (bilinear table over (dx, theta), built once from the closed "
         "form, <1e-4 of full scale) or 'exact' (closed form every substep)")
-    table_dx_step: float = _p(1e-4, "m", "MODEL.md §1.4")
-    table_dx_half_range: float = _p(0.06, "m", "beyond it the exact closed form is used")
-    table_theta_step: float = _p(math.radians(0.5), "rad", "MODEL.md §1.4")
+    table_dx_step: float = _p(1e-4, "m", "docs/model.md §1.4")
+    table_dx_half_range: float = _p(0.06, "m", "beyond it the point-dipole far field is used "
+                                   "(2 % at the edge; numerics.force_model: exact evaluates the closed form)")
+    table_theta_step: float = _p(math.radians(0.5), "rad", "docs/model.md §1.4")
 
     def __post_init__(self) -> None:
         self.validate()
@@ -339,7 +340,7 @@ class NumericsParams:
         if self.max_substep > 2e-3:
             raise ParameterError(
                 f"NumericsParams.max_substep = {self.max_substep} s: the drives need <= 2e-3 s "
-                "(default 1e-4 s)")
+                "(default 2e-4 s)")
 
 
 @dataclass(frozen=True)
@@ -456,7 +457,7 @@ def _plain(cls: type) -> bool:
 
 
 def profile(name: str = "P") -> PlantParams:
-    """The built-in parameter profiles of MODEL.md §0.
+    """The built-in parameter profiles of docs/model.md §0.
 
     ``"P"``: paper-faithful (printed numbers, uN loads). ``"R"``: physically consistent: density 2506 kg/m^3
     gives m = rho V, Stokes drag in water with beta0 = 3 and the C_d(Re) correction, a 10x stronger magnet

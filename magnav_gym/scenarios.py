@@ -1,5 +1,5 @@
 """Reference trajectories, the paper's presets, reference families, and domain-randomisation specs
-(MODEL.md §1.14, §5.6, C4, C21; the row layout and the closed forms are in ``physics/reference.py``).
+(docs/model.md §1.14, §5.6, C4, C21; the row layout and the closed forms are in ``physics/reference.py``).
 
 Presets (``SCENARIOS``):
 
@@ -472,7 +472,7 @@ TABLE1_PLUS_KR0 = TABLE1 + (Perturbation("contact.rolling_k0"),)
 
 @dataclass(frozen=True)
 class RandomizationParams:
-    """Per-episode domain randomisation (MODEL.md §5.6)."""
+    """Per-episode domain randomisation (docs/model.md §5.6)."""
 
     enabled: bool = _f(True, "-")
     perturbations: tuple[Perturbation, ...] = _f(

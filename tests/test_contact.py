@@ -1,7 +1,7 @@
-"""Wall contact, friction, rolling resistance and regimes (MODEL.md §1.6-1.8, §1.11; acceptance tests §6.4,
+"""Wall contact, friction, rolling resistance and regimes (docs/model.md §1.6-1.8, §1.11; acceptance tests §6.4,
 §6.5).
 
-Conventions (MODEL.md §1.2): F_fr is the tangential wall force on the MO (+x), rolling without slip means
+Conventions (docs/model.md §1.2): F_fr is the tangential wall force on the MO (+x), rolling without slip means
 v_s = x' - r phi' = 0, N = W - F_mz on the wall (constraint contact), rolling resistance k_r N with
 k_r = k_r0 + gamma N, static friction limit k_frS N.
 """
@@ -56,7 +56,7 @@ def _static_forces(dx, params=P):
 
 # ------------------------------------------------------------------------------------------ §6.4 statics
 def test_statics_thresholds_at_minus_2mm_and_minus_9mm():
-    """MODEL.md §6.4: at dx = -2 mm, F_x = 1.77e-7 N, N = 2.22 uN, rolling threshold k_r N / r = 4.95e-7 N,
+    """docs/model.md §6.4: at dx = -2 mm, F_x = 1.77e-7 N, N = 2.22 uN, rolling threshold k_r N / r = 4.95e-7 N,
     sliding threshold k_frS N = 5.5e-7 N; at dx = -9 mm F_x = 5.86e-7 N, N = 1.43 uN, rolling threshold
     2.62e-7 N. Checked within 1 %."""
     fx, n = _static_forces(-2e-3)
@@ -109,7 +109,7 @@ def test_statics_rolls_at_minus_9mm():
 def test_regime_bookkeeping_in_plant():
     """Magnet command sweeping x_m_ref = 18 mm sin(2 pi 0.25 t) (the MC preset) for 4 s, MO starting under
     the magnet. At every frame end reported as 'roll' (2): x' - r phi' = 0 to 1e-12 relative; in frames
-    reported REST/ROLL: |F_fr| <= k_frS N. Both REST and ROLL must occur (stick-roll, MODEL.md §1.8)."""
+    reported REST/ROLL: |F_fr| <= k_frS N. Both REST and ROLL must occur (stick-roll, docs/model.md §1.8)."""
     w = 2 * math.pi * 0.25
     T = P.control_period
     st, dg = _run(P, 0.0, 0.0, lambda k: (0.018 * math.sin(w * (k + 1) * T), 0.0), int(4.0 / T))
@@ -132,7 +132,7 @@ def test_regime_bookkeeping_in_plant():
 def test_stick_friction_bound_random(k_r0):
     """mo_tangential_step on 5000 random consistent inputs (REST, or ROLL with x' = r phi'; |F_a| <= 3 uN,
     N in [0.3, 3] uN, small viscous torque): whenever the result is REST or ROLL, |F_fr| <= k_frS N, and
-    ROLL has x' - r phi' = 0 (MODEL.md §6.5). k_r0 = 4e-4 m > k_frS r makes the slip branch reachable."""
+    ROLL has x' - r phi' = 0 (docs/model.md §6.5). k_r0 = 4e-4 m > k_frS r makes the slip branch reachable."""
     p = replace(P, **{"contact.rolling_k0": k_r0})
     a = _contact_args(p)
     args = (a["m"], a["inertia"], a["r"], a["k_s"], a["k_d"], a["b1n"], a["b3n"], a["k_r0"], a["gamma"])
@@ -167,7 +167,7 @@ def test_stick_friction_bound_random(k_r0):
 @pytest.mark.parametrize("k_r0", [1.1e-4, 4.0e-4], ids=["roll-first", "slide-first"])
 @pytest.mark.parametrize("sign", [1.0, -1.0])
 def test_stick_threshold(k_r0, sign):
-    """A resting MO (T_a = 0) holds iff |F_a| <= min(k_frS N, k_r N / r) (MODEL.md §1.8): 1e-9 below the
+    """A resting MO (T_a = 0) holds iff |F_a| <= min(k_frS N, k_r N / r) (docs/model.md §1.8): 1e-9 below the
     threshold it stays REST with F_fr = -F_a; 1e-9 above it leaves REST, by ROLL if k_r/r <= k_frS
     (Profile P), else by SLIP (sliding without rolling)."""
     p = replace(P, **{"contact.rolling_k0": k_r0})

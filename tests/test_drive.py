@@ -1,5 +1,5 @@
 """Magnet drives: DC motors with inductance under P(D) position control, and the first-order lag
-(MODEL.md §1.12, C18).
+(docs/model.md §1.12, C18).
 
 DC motor per axis (motor-side speed w, output q = ratio * motor angle):
     L i' = u - R i - k_e w,   J w' = eta k_m i - b w   =>  steady state w = eta k_m u / (R b + eta k_m k_e),
@@ -68,7 +68,7 @@ def test_motor_steady_state(axis, u):
 
 
 def test_voltage_limited_speed_value():
-    """24 V through rho_x = 1 mm/rad gives v_max = 0.120 m/s (MODEL.md §1.12); 8 rad/s on the tilt axis."""
+    """24 V through rho_x = 1 mm/rad gives v_max = 0.120 m/s (docs/model.md §1.12); 8 rad/s on the tilt axis."""
     assert _v_max() == pytest.approx(0.12, rel=1e-3)
     w = motor_steady_speed(DR.voltage_limit, DR.resistance_theta, DR.backemf_theta, DR.torque_constant_theta,
                            DR.efficiency_theta, DR.viscous_theta) / DR.gear_ratio_theta
@@ -87,7 +87,7 @@ def test_closed_loop_position_step():
     """Closed-loop 5 mm step through plant_step (DC drive, K_p = 1e4 V/m): x_m within 1 % of 5 mm by 0.2 s
     and no overshoot beyond 1 %.
 
-    Speed: the motor is lightly damped (zeta = 0.21, omega_n = 430 rad/s, MODEL.md §1.12), so under the
+    Speed: the motor is lightly damped (zeta = 0.21, omega_n = 430 rad/s, docs/model.md §1.12), so under the
     saturated 24 V the speed overshoots the voltage-limited v_max = 0.12 m/s to v_max (1 + exp(-pi zeta /
     sqrt(1 - zeta^2))) = 0.182 m/s at ~7 ms (the brief's 'never exceeds 0.12 m/s' is not a property of this
     model). Checked instead: the substep speed peak equals that second-order prediction within 2 % (and occurs
@@ -129,7 +129,7 @@ def test_closed_loop_position_step():
 
 def test_lag_step_time_constant():
     """Exact first-order lag: after tau a unit step reaches 1 - 1/e (any substep split); tau = 28 ms
-    for couple_c = 0.3 per 10 ms (MODEL.md C18)."""
+    for couple_c = 0.3 per 10 ms (docs/model.md C18)."""
     tau = DR.lag_time_constant
     assert tau == pytest.approx(-0.01 / math.log(0.7), rel=1e-14)
     assert tau == pytest.approx(0.028, abs=0.0005)

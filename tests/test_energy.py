@@ -1,4 +1,4 @@
-"""Energy conservation of conservative MO motion over a fixed magnet (MODEL.md §6.6).
+"""Energy conservation of conservative MO motion over a fixed magnet (docs/model.md §6.6).
 
 With drag 0 (fluid.drag_coefficient = 0), rolling resistance 0 (k_r0 = gamma = 0) and static friction able to
 hold pure rolling (the required |F_fr| = (2/7)|F_mx| stays <= 0.13 N < k_frS N, N the normal load), the

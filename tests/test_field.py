@@ -1,4 +1,4 @@
-"""Closed-form cuboid field (MODEL.md §1.3, §3.1, acceptance test §6.1).
+"""Closed-form cuboid field (docs/model.md §1.3, §3.1, acceptance test §6.1).
 
 The field kernels are checked against an independent implementation (magpylib), against printed spot
 values, against the far-field dipole limit and against Maxwell's equations outside the magnet
@@ -41,7 +41,7 @@ def _points_outside(rng, n, sides, position, theta, r_min=0.010, r_max=0.040, ma
 
 
 def _magpylib_H(points, sides, position, theta):
-    """magpylib's H, rescaled from its CODATA mu0 to ours (MODEL.md §1.3 note ii).
+    """magpylib's H, rescaled from its CODATA mu0 to ours (docs/model.md §1.3 note ii).
 
     magpylib takes the polarization J = MU0 M and returns H = J h / mu0_codata; our H = M h.
     """
@@ -85,7 +85,7 @@ def test_field_shape_and_local_kernel_consistent():
         np.testing.assert_allclose(h, M * hl, rtol=1e-14, atol=1e-12)
 
 
-# (point in mm) -> (H_x, H_y, H_z) in A/m, MODEL.md §3.1 (20 mm cube, M = 0.6e5 A/m)
+# (point in mm) -> (H_x, H_y, H_z) in A/m, docs/model.md §3.1 (20 mm cube, M = 0.6e5 A/m)
 SPOT = [
     ((0, 0, 11), (0, 0, 23759.576)),
     ((0, 0, 15), (0, 0, 15067.320)),
@@ -101,14 +101,14 @@ SPOT = [
 
 @pytest.mark.parametrize("point_mm, H_ref", SPOT)
 def test_spot_values(point_mm, H_ref):
-    """Printed spot values of MODEL.md §3.1 to 1e-3 A/m (they are printed to 3 decimals)."""
+    """Printed spot values of docs/model.md §3.1 to 1e-3 A/m (they are printed to 3 decimals)."""
     H = field_H(np.array(point_mm, float) * 1e-3, (0, 0, 0), 0.0, CUBE, M)
     np.testing.assert_allclose(H, H_ref, rtol=0, atol=1e-3)
 
 
 def test_on_axis_textbook_formula():
     """On-axis B_z(z_f) = (J/pi)[g(z_f) - g(z_f + 2c)], g(z) = atan(ab / (z sqrt(a^2 + b^2 + z^2))), with z_f
-    the distance from the top face (MODEL.md §3.1), for a non-cubic magnet."""
+    the distance from the top face (docs/model.md §3.1), for a non-cubic magnet."""
     a, b, c = 0.01, 0.005, 0.0025
     zf = np.array([0.5, 1, 5, 10, 20, 30]) * 1e-3
     H = field_H(np.stack([0 * zf, 0 * zf, zf + c], axis=1), (0, 0, 0), 0.0, (2 * a, 2 * b, 2 * c), M)

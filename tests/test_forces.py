@@ -1,6 +1,6 @@
-'''Magnetic force, force table and drag (MODEL.md §1.4, §1.5, §3.2, §3.3; acceptance tests §6.2, §6.3).
+'''Magnetic force, force table and drag (docs/model.md §1.4, §1.5, §3.2, §3.3; acceptance tests §6.2, §6.3).
 
-Geometry (MODEL.md §1.1): MO centre at (x, 0, r), magnet centre at (x_m, y_0, r - d); the force depends on
+Geometry (docs/model.md §1.1): MO centre at (x, 0, r), magnet centre at (x_m, y_0, r - d); the force depends on
 the offset rho = (dx, -y_0, d), dx = x - x_m, and on the tilt theta about +y. Units of the tables: 1e-7 N.
 '''
 
@@ -18,9 +18,9 @@ from magnav_gym.physics.forces import (DRAG_LINEAR, DRAG_SCHILLER_NAUMANN, drag_
 
 P = profile("P")
 D = P.magnet.depth
-FULL_SCALE = 2.5e-6  # N, MODEL.md §1.4
+FULL_SCALE = 2.5e-6  # N, docs/model.md §1.4
 
-# MODEL.md §3.3: per row theta (deg), then the values (1e-7 N) at dx (mm) = DX_MM (wrapped after 9 values)
+# docs/model.md §3.3: per row theta (deg), then the values (1e-7 N) at dx (mm) = DX_MM (wrapped after 9 values)
 DX_MM = (-20, -15, -12, -10, -8, -6, -4, -2, 0, 2, 4, 6, 8, 10, 12, 15, 20)
 FX_TABLE = """
  -90   1.22   1.32   0.96   0.56   0.17  -0.11  -0.21  -0.15   0.00
@@ -84,14 +84,14 @@ def _offsets(dx, y0=0.0, d=D):
 
 
 def test_force_above_magnet():
-    """F(dx = 0, theta = 0, d = 22.5 mm) = (0, 0, -2.2009e-6) N +- 0.1 % (MODEL.md §3.2, §6.2)."""
+    """F(dx = 0, theta = 0, d = 22.5 mm) = (0, 0, -2.2009e-6) N +- 0.1 % (docs/model.md §3.2, §6.2)."""
     F = magnetic_force(_offsets(0.0), 0.0, P)[0]
     assert abs(F[2] - (-2.2009e-6)) < 1e-3 * 2.2009e-6
     assert abs(F[0]) < 1e-6 * abs(F[2]) and abs(F[1]) < 1e-6 * abs(F[2])
 
 
 def test_force_constant_value():
-    """force_constant = mu0 chi V M^2 with V = 4/3 pi r^3 (MODEL.md §3.2: mu0 chi V = 5.26e-16)."""
+    """force_constant = mu0 chi V M^2 with V = 4/3 pi r^3 (docs/model.md §3.2: mu0 chi V = 5.26e-16)."""
     v = 4.0 / 3.0 * math.pi * P.mo.radius**3
     assert P.force_constant == pytest.approx(MU0 * 0.1 * v * 0.6e5**2, rel=1e-14)
     assert MU0 * P.mo.chi_effective * P.mo.volume == pytest.approx(5.26e-16, rel=1e-3)
@@ -99,7 +99,7 @@ def test_force_constant_value():
 
 @pytest.mark.parametrize("component, table", [(0, FX_TABLE), (2, FZ_TABLE)], ids=["Fx", "Fz"])
 def test_force_tables_exact(component, table):
-    """Every entry (11 tilts x 17 offsets) of the MODEL.md §3.3 tables, exact force, to +- 0.01e-7 N.
+    """Every entry (11 tilts x 17 offsets) of the docs/model.md §3.3 tables, exact force, to +- 0.01e-7 N.
 
     The printed values are rounded to 0.01e-7 N (rounding error <= 0.005e-7); measured max 0.0049e-7 N.
     """
@@ -124,7 +124,7 @@ def test_force_tables_lookup(component, table):
 
 
 def test_global_fx_maximum():
-    """max F_x = 7.70e-7 N at theta = 31 deg, dx = -6.0 mm with F_z = -1.50e-6 N (MODEL.md §3.3)."""
+    """max F_x = 7.70e-7 N at theta = 31 deg, dx = -6.0 mm with F_z = -1.50e-6 N (docs/model.md §3.3)."""
     F = magnetic_force(_offsets(-6.0e-3), math.radians(31.0), P)[0]
     assert F[0] == pytest.approx(7.70e-7, abs=0.006e-7)
     assert F[2] == pytest.approx(-1.50e-6, abs=0.006e-6)
@@ -159,7 +159,7 @@ def test_force_equals_kelvin_form():
 
 def test_symmetries():
     """F(dx, theta + pi) = F(dx, theta) (quadratic in M); F_x(-dx, -theta) = -F_x(dx, theta),
-    F_z(-dx, -theta) = F_z(dx, theta) (mirror x -> -x). MODEL.md: checked to 6e-12 relative."""
+    F_z(-dx, -theta) = F_z(dx, theta) (mirror x -> -x). docs/model.md: checked to 6e-12 relative."""
     rng = np.random.default_rng(7)
     n = 300
     dx = rng.uniform(-0.04, 0.04, n)
@@ -180,7 +180,7 @@ def test_symmetries():
 
 def test_lateral_force_zero_on_axis_plane():
     """F_y = 0 identically for y_0 = 0 (mirror y -> -y); with y_0 = 10 mm, F_y = 0.59 uN toward the magnet
-    and F_z(0) = -1.21 uN (MODEL.md §3.2)."""
+    and F_z(0) = -1.21 uN (docs/model.md §3.2)."""
     rng = np.random.default_rng(8)
     dx = rng.uniform(-0.04, 0.04, 200)
     th = rng.uniform(-math.pi / 2, math.pi / 2, 200)
@@ -194,7 +194,7 @@ def test_lateral_force_zero_on_axis_plane():
 
 def test_table_vs_exact():
     """Bilinear table vs the closed form on 3000 random (dx in +-40 mm, theta in +-90 deg):
-    max |G K - F| < 1e-4 of 2.5 uN per component (MODEL.md §1.4: <= 8.6e-5, mean 7.5e-6). Measured 8.5e-5."""
+    max |G K - F| < 1e-4 of 2.5 uN per component (docs/model.md §1.4: <= 8.6e-5, mean 7.5e-6). Measured 8.5e-5."""
     rng = np.random.default_rng(9)
     n = 3000
     dx = rng.uniform(-0.04, 0.04, n)
@@ -238,7 +238,7 @@ def test_demagnetization_factor():
 
 
 def test_force_scales_with_magnetization_squared():
-    """F is quadratic in M (MODEL.md §3.2: M = 6e5 gives exactly 100x)."""
+    """F is quadratic in M (docs/model.md §3.2: M = 6e5 gives exactly 100x)."""
     p10 = replace(P, **{"magnet.magnetization": 6.0e5})
     off = _offsets([-0.009, 0.0, 0.004])
     np.testing.assert_allclose(magnetic_force(off, 0.5, p10), 100.0 * magnetic_force(off, 0.5, P),
@@ -280,7 +280,7 @@ def test_drag_schiller_naumann():
     c0 = pr.fluid.drag_coefficient * pr.fluid.wall_factor
     assert _drag(0.0, pr) == pytest.approx(c0, rel=1e-14)
     u = 0.028
-    re = 2 * 1000.0 * 1e-3 * u / mu  # = 56, MODEL.md C6
+    re = 2 * 1000.0 * 1e-3 * u / mu  # = 56, docs/model.md C6
     assert _drag(u, pr) == pytest.approx(c0 * (1 + 0.15 * re**0.687), rel=1e-12)
 
 
@@ -293,7 +293,7 @@ def test_wall_factor():
 
 
 def test_net_weight():
-    """W = m g (1 - rho_f / rho_nom) = 6.19e-8 N (MODEL.md §1.10, C1)."""
+    """W = m g (1 - rho_f / rho_nom) = 6.19e-8 N (docs/model.md §1.10, C1)."""
     assert P.weight == pytest.approx(1.05e-8 * 9.81 * (1 - 1000.0 / 2506.0), rel=1e-14)
     assert P.weight == pytest.approx(6.19e-8, rel=1e-3)
 

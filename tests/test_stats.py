@@ -1,4 +1,4 @@
-"""Statistics layer (MODEL.md Sec. 5.6): Cliff's delta, Holm, Kruskal-Wallis / Mann-Whitney comparisons."""
+"""Statistics layer (docs/model.md Sec. 5.6): Cliff's delta, Holm, Kruskal-Wallis / Mann-Whitney comparisons."""
 
 import numpy as np
 import pytest

@@ -1,7 +1,7 @@
-"""Smoothed differentiation of the camera pose and model-based force inference (MODEL.md §5.1, E2-E5).
+"""Smoothed differentiation of the camera pose and model-based force inference (docs/model.md §5.1, E2-E5).
 
 E2: a causal Savitzky-Golay fit (window 9, quadratic) evaluated at the newest sample gives position,
-velocity and acceleration; the weights are ``scipy.signal.savgol_coeffs`` (they equal MODEL.md's printed
+velocity and acceleration; the weights are ``scipy.signal.savgol_coeffs`` (they equal docs/model.md's printed
 ones). Until 9 frames exist the fit uses the frames it has (2-point difference, then zero acceleration).
 
 E4-E5: the direct magnetic model at the estimated pose, from the plant's own force table:

@@ -1,5 +1,5 @@
 """The inverse magnetic problem: which magnet offset dx = x - x_m and tilt theta give a wanted force
-(MODEL.md §3.4, §5.3, §5.4).
+(docs/model.md §3.4, §5.3, §5.4).
 
 Everything is read off the plant's own force table (``physics.forces.force_table``), so the controllers'
 model is the plant's code, not a copy. ``ForceMap`` holds F_x, N = W - F_z and the local-stability mask
@@ -15,7 +15,7 @@ dF_x/d(dx) < 0 on the table grid.
 
   The rate limits bound the feasible set to a window around the current magnet pose, so the solver
   searches only that window, coarse (4 x 4 table cells) then fine (one cell) around the coarse optimum:
-  a few hundred table reads per env and frame instead of MODEL.md's 73 000-point exhaustive search.
+  a few hundred table reads per env and frame instead of docs/model.md's 73 000-point exhaustive search.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The paper's three controllers as policies with Stable-Baselines3's ``predict`` protocol (MODEL.md §5).
+"""The paper's three controllers as policies with Stable-Baselines3's ``predict`` protocol (docs/model.md §5).
 
 * ``Mode1`` -- position only: x_m_ref = x* + K_1 e + K_1i sum e T, theta_ref = 0 (§5.2).
 * ``Mode2`` -- horizontal-force regulation at the fixed tilt theta_2 that caps N on the usable branch at
@@ -11,7 +11,7 @@ the integrator, the previous inverse solution) travels in ``state`` and is reset
 is true, so ``stable_baselines3.common.evaluation.evaluate_policy`` and our evaluator take them as they
 take a trained model. All arrays are batched: one call serves N envs.
 
-Gains are those of MODEL.md's prototype (Profile P) times the profile's force scale; one set for every
+Gains are those of docs/model.md's prototype (Profile P) times the profile's force scale; one set for every
 experiment.
 """
 
@@ -180,7 +180,7 @@ class Mode3(_ForceLoop):
         s = self.fs
         self.n_star = np.asarray(n_star, dtype=float) * s
         self.n_max = n_max * s
-        # (F_s, N_s, dtheta_s, dx_s, w_N, w_theta, w_x), MODEL.md §5.4
+        # (F_s, N_s, dtheta_s, dx_s, w_N, w_theta, w_x), docs/model.md §5.4
         self.w = np.array([1e-7 * s, 1e-7 * s, math.radians(5.0), 1e-3, w_n, w_theta, w_x])
         th0, dx0 = self.map.lowest_load_pose(0.0, float(np.min(self.n_star)), w_n, self.w[0], self.w[1])
         self.initial_theta = th0

@@ -85,6 +85,17 @@ class _CameraNoise:
         return self.block[idx, pos]
 
 
+def _option(options: dict, key: str, default: float, unit: str, lo: float, hi: float) -> float:
+    """A numeric reset option, checked: finite and in [lo, hi] (a clear error names it, its unit and range)."""
+    if key not in options:
+        return float(default)
+    v = options[key]
+    if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)) or not math.isfinite(v) \
+            or not lo <= v <= hi:
+        raise ValueError(f"reset option {key!r} = {v!r} {unit}: must be a finite number in [{lo:g}, {hi:g}] {unit}")
+    return float(v)
+
+
 def episode_streams(seed: int | None) -> tuple[np.random.Generator, np.random.Generator]:
     """(plant rng, noise rng) of an episode seed (``None``: fresh OS entropy)."""
     plant_ss, noise_ss = np.random.SeedSequence(seed).spawn(2)
@@ -332,9 +343,19 @@ class MagNavCore:
             raise ValueError(f"unknown reset option(s) {sorted(unknown)}; valid: perturbation, reference, "
                              "x0, x_m0, theta0")
         idx = np.asarray(idx, dtype=np.int64).reshape(-1)
-        theta0 = float(options.get("theta0", cfg.termination.initial_theta))
-        x_m0 = float(options.get("x_m0", 0.0))
-        x0 = float(options.get("x0", 0.0))
+        drive = self.base_params.drive
+        theta0 = _option(options, "theta0", cfg.termination.initial_theta, "rad", -math.pi, math.pi)
+        x_m0 = _option(options, "x_m0", 0.0, "m", drive.x_min, drive.x_max)
+        x0 = _option(options, "x0", 0.0, "m", drive.x_min - cfg.termination.lost_distance,
+                     drive.x_max + cfg.termination.lost_distance)
+        if "perturbation" in options:
+            pert = options["perturbation"]
+            if not isinstance(pert, dict) or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                                     and math.isfinite(v) for v in pert.values()):
+                raise ValueError(f"reset option 'perturbation' = {pert!r}: a mapping of parameter names to "
+                                 "finite numbers, e.g. {'contact.rolling_k0': 1.2e-4}")
+            apply_perturbation(self.base_params, dict(pert))  # raises ParameterError (names the field) now
+        ref_option = as_row(options["reference"]) if "reference" in options else None
         perts = []
         for i, seed in zip(idx.tolist(), seeds):
             if seed is not None or self._plant_rng[i] is None:
@@ -347,8 +368,8 @@ class MagNavCore:
             ref_row = cfg.scenario.sample(rng)
             if "perturbation" in options:
                 pert = dict(options["perturbation"])
-            if "reference" in options:
-                ref_row = as_row(options["reference"])
+            if ref_option is not None:
+                ref_row = ref_option
             if pert:
                 params = apply_perturbation(self.base_params, pert)
                 self.packed[i] = P.pack_params(params, self.n_limit)
@@ -399,7 +420,14 @@ class MagNavCore:
         return self._obs_buf[0].copy(), o[_O_REW], terminated, truncated, info
 
     def _advance(self, actions, skip: np.ndarray | None) -> None:
-        raw_a = np.asarray(actions, dtype=np.float64).reshape(self.command.shape)
+        raw_a = np.asarray(actions, dtype=np.float64)
+        if raw_a.shape != self.command.shape:
+            if self.num_envs == 1 and raw_a.shape == (2,):
+                raw_a = raw_a.reshape(1, 2)
+            else:
+                want = "(2,)" if self.num_envs == 1 else f"({self.num_envs}, 2)"
+                raise ValueError(f"actions have shape {raw_a.shape}, expected {want}: one (a_x, a_theta) pair "
+                                 "per env")
         post = self._post_args()
         if skip is None:
             if not self._sample_all:

@@ -22,7 +22,7 @@ class ActionParams:
 
     ``absolute``: x_m_ref = a_x * x_range, theta_ref = a_theta * theta_range.
     ``incremental``: x_m_ref += a_x * x_step, theta_ref += a_theta * theta_step per frame, clipped to the
-    ranges (x_step = 4 mm = 0.12 m/s over 1/30 s; theta_step = 8 rad/s over 1/30 s, MODEL.md §5.1 E8).
+    ranges (x_step = 4 mm = 0.12 m/s over 1/30 s; theta_step = 8 rad/s over 1/30 s, docs/model.md §5.1 E8).
     Out-of-range actions are clipped to [-1, 1]; NaN or infinite actions raise ``ValueError``.
     """
 

@@ -4,7 +4,7 @@ Stages (each writes its data before its tables, every file atomically; ``--resum
 
 1. Table 4 / Figures 6, 7b -- nominal plant, the Sec. 3 simulation setting (A = -30 mm, omega = 1.26
    rad/s), one run per mode. Horizon 12 s: Table 4's In values imply runs of >= 110 s for mode 1 and
-   >= 250 s for mode 3, which no single horizon reconciles (MODEL.md C3); we compare NMax and N_rms and
+   >= 250 s for mode 3, which no single horizon reconciles (docs/model.md C3); we compare NMax and N_rms and
    list In only for completeness.
 2. Table 5 / Figure 8 -- Monte Carlo, 500 trials per mode, seed 7, the env's Table 1 perturbations
    (sigma 0.1 on mu_F, k_frD, drive coupling) plus k_r0 (C21b), camera noise. Chunks of trials are
@@ -38,12 +38,12 @@ METRICS4 = ("Er", "ErMax", "In", "NMax")
 UNIT = DISPLAY
 
 # The paper's printed values (Guerra et al. 2026), in SI. None where the value did not survive.
-PAPER_TABLE4 = {  # Sec. 3 simulation, Table 4 (MODEL.md C3, C4)
+PAPER_TABLE4 = {  # Sec. 3 simulation, Table 4 (docs/model.md C3, C4)
     "mode1": {"Er": 4.8e-3, "ErMax": None, "In": 4.4e-10, "NMax": 2.0e-6},
     "mode2": {"Er": None, "ErMax": None, "In": 3.7e-10, "NMax": 1.9e-6},
     "mode3": {"Er": None, "ErMax": None, "In": 1.6e-10, "NMax": 0.8e-6},
 }
-PAPER_TABLE5 = {  # Monte Carlo means (MODEL.md §3.5)
+PAPER_TABLE5 = {  # Monte Carlo means (docs/model.md §3.5)
     "mode1": {"Er": 5.81e-3, "ErMax": 11.96e-3, "In": 6.237e-11, "NMax": 2.279e-6},
     "mode2": {"Er": 5.61e-3, "ErMax": 10.86e-3, "In": 4.332e-11, "NMax": 1.900e-6},
     "mode3": {"Er": 5.53e-3, "ErMax": 10.57e-3, "In": 1.043e-11, "NMax": 1.233e-6},

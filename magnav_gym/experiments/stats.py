@@ -1,4 +1,4 @@
-"""Non-parametric comparison of controller modes (MODEL.md Sec. 5.6; paper Secs. 2.5-2.6).
+"""Non-parametric comparison of controller modes (docs/model.md Sec. 5.6; paper Secs. 2.5-2.6).
 
 Protocol, per metric (Er, ErMax, In, NMax), over the groups (controller modes) of Monte Carlo trials:
 

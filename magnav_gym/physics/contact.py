@@ -1,7 +1,7 @@
-"""Wall contact: normal reaction, dry friction, rolling resistance and the regime logic (MODEL.md §1.6-1.8,
+"""Wall contact: normal reaction, dry friction, rolling resistance and the regime logic (docs/model.md §1.6-1.8,
 §1.11).
 
-Sign conventions (MODEL.md §1.2): F_fr is the tangential force of the wall on the MO (+x); its moment about
+Sign conventions (docs/model.md §1.2): F_fr is the tangential force of the wall on the MO (+x); its moment about
 the centre is -r F_fr. Rolling without slip is v_s = x' - r phi' = 0. The translational resultant without
 dry friction is F_a = F_mx + F_dx; the viscous torque T_a = T_d.
 
@@ -11,7 +11,7 @@ rolling), ROLL (v_s = 0), ROLL_SLIP (v_s != 0, phi' != 0). The step logic has th
 and slip (SLIDE or ROLL_SLIP, which one decided by phi' at the end of the step).
 
 With Profile P, k_r / r = 0.11-0.21 < k_frS = 0.25: the MO breaks away by rolling and essentially never
-slides (MODEL.md §1.8). The slip branch is exercised by parameter sets with k_r / r > k_frS (tests do this).
+slides (docs/model.md §1.8). The slip branch is exercised by parameter sets with k_r / r > k_frS (tests do this).
 """
 
 from __future__ import annotations
@@ -60,7 +60,7 @@ def kelvin_voigt_step(z, zd, f_ext, m, k_c, c_c, wall_top, h):
 
 @nb.njit(cache=True, fastmath=_FM, inline="always")
 def kinetic_friction(v, n, k_d, b1n, b3n):
-    """F_kin(v) = F0 - b1 v + b3 v^3 with F0 = k_frD N, b1 = b1n N, b3 = b3n N (v >= 0), MODEL.md §1.6."""
+    """F_kin(v) = F0 - b1 v + b3 v^3 with F0 = k_frD N, b1 = b1n N, b3 = b3n N (v >= 0), docs/model.md §1.6."""
     return n * (k_d - b1n * v + b3n * v * v * v)
 
 
@@ -76,7 +76,7 @@ def mo_tangential_step(x, xd, phi, phid, regime, f_a, t_a, n, m, inertia, r, k_s
     if regime == REST:
         if abs(f_a) <= k_s * n and abs(r * f_a + t_a) <= m_roll:
             return x, 0.0, phi, 0.0, REST, -f_a
-        # break-away: by rolling if its threshold k_r N / r is the lower one (MODEL.md §1.8)
+        # break-away: by rolling if its threshold k_r N / r is the lower one (docs/model.md §1.8)
         if m_roll / r <= k_s * n:
             regime = ROLL
         else:

@@ -1,5 +1,5 @@
 """The two magnet drives (paper Eq. 10) under their position controllers, and the first-order-lag
-alternative (MODEL.md §1.12, C18).
+alternative (docs/model.md §1.12, C18).
 
 DC motor with inductance, per axis (motor-side angle w, output position q = ratio * w):
 
@@ -8,7 +8,7 @@ DC motor with inductance, per axis (motor-side angle w, output position q = rati
 Linear axis: ratio = rho_x (m/rad); the magnetic reaction on the carriage (~uN) is neglected. Rotary axis:
 ratio = 1 / i_theta. Update per substep: the current implicit in R (stable for any h, tau_e = 5.7 ms), then
 the speed implicit in b, then the position with the new speed (semi-implicit Euler). The motor alone is
-lightly damped (omega_n ~ 430 rad/s): MODEL.md §1.15 asks for 1e-4 s substeps; with this update the metrics
+lightly damped (omega_n ~ 430 rad/s): docs/model.md §1.15 asks for 1e-4 s substeps; with this update the metrics
 are converged at the default 2e-4 s (tests/test_metrics.py).
 
 Lag model: q' = (q_ref - q) / tau with tau = -dt_c / ln(1 - couple_c) (28 ms for couple_c = 0.3 per 10 ms),

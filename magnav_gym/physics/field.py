@@ -1,4 +1,4 @@
-"""Closed-form H field of a uniformly magnetised cuboid, and its pose layer (MODEL.md §1.3).
+"""Closed-form H field of a uniformly magnetised cuboid, and its pose layer (docs/model.md §1.3).
 
 Surface-charge (Coulombian) model of a cuboid with half sides (a, b, c), centred at the origin, edges along
 the axes, magnetised along +z. Sources: Yang, Supercond. Sci. Technol. 3:591 (1990); Engel-Herbert &
@@ -9,7 +9,7 @@ field's parities into the octant x >= 0, y <= 0, z <= 0, where the formulas are 
 restored afterwards. For a z-magnetised cuboid H_x is odd in x and z, H_y odd in y and z, H_z even in all.
 
 Kernels return h = H / M (dimensionless); multiply by M for A/m. Lengths in metres, angles in radians.
-Magnet tilt theta about +y: M_vec = M (sin theta, 0, cos theta) (MODEL.md §1.1).
+Magnet tilt theta about +y: M_vec = M (sin theta, 0, cos theta) (docs/model.md §1.1).
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Forces on the MO other than contact: magnetic (paper Eq. 2), drag (Eq. 4), gravity-buoyancy (Eq. 8).
 
-Magnetic force on a linear, isotropic, soft sphere with induced moment chi_e V H (MODEL.md §1.4):
+Magnetic force on a linear, isotropic, soft sphere with induced moment chi_e V H (docs/model.md §1.4):
 
     F_m = mu0 chi_e V (H . grad) H = (mu0 chi_e V / 2) grad |H|^2 = K * (1/2) grad |h|^2,
     K = mu0 chi_e V M^2  (``PlantParams.force_constant``),  h = H / M.
@@ -270,7 +270,7 @@ def table_lookup_many(data, meta, dx, theta, out):
 # ---------------------------------------------------------------------------------------------- drag
 @nb.njit(cache=True, fastmath=_FM)
 def drag_coefficient(speed, mu_f, wall, law, shear, n, u_ref, eps_u, rho_f, r):
-    """Effective linear drag coefficient c such that F_d = -c u (kg/s), MODEL.md §1.5.
+    """Effective linear drag coefficient c such that F_d = -c u (kg/s), docs/model.md §1.5.
 
     mu_f: Stokes coefficient 6 pi mu r of the free sphere; wall: beta(delta) (beta0 in contact).
     Shear-thinning surrogate: mu_eff = mu ((|u| + eps_u)/u_ref)^(n-1). Schiller-Naumann: C_d Re/24 =

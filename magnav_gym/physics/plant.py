@@ -1,7 +1,7 @@
 """The plant step: the one entry point every env, controller model and Monte Carlo runner calls.
 
 One call advances a batch of N plants by one control period (one camera frame) in ``substeps`` substeps of
-length h, in the order of MODEL.md §5.5 (the free-body diagram read top to bottom):
+length h, in the order of docs/model.md §5.5 (the free-body diagram read top to bottom):
 
     drives (Eq. 10) -> magnet pose -> magnetic force (Eq. 2) -> drag (Eq. 4) -> normal reaction (Eq. 9 /
     constraint) -> friction and regime (Eqs. 5, 6) -> integrator,

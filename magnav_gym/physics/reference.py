@@ -6,7 +6,7 @@ Row layout (``REFERENCE_FIELDS``)::
 
     x*(t) = offset + sum_k A_k sin(w_k t + p_k) + sum_j shape_j(t)
 
-The sines are the paper's references (MODEL.md §1.14: x* = A sin(w t)) and their mixtures; the plant
+The sines are the paper's references (docs/model.md §1.14: x* = A sin(w t)) and their mixtures; the plant
 advances them by an exact rotation recurrence on its substep grid. The shapes are the other kinds, each a
 closed form with its speed (``SHAPE_KINDS``; unused slots have kind 0 and the first unused slot ends the
 list):
