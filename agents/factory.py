@@ -14,6 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
+from magnav_gym.params import UserInputError
+
 VECNORM_FILE = "vecnormalize.json"  # plain JSON (``save_normalization``); never a pickle
 
 
@@ -118,13 +120,13 @@ def load_normalization(path: str | Path) -> tuple[_Stats | None, float, float]:
     try:
         d = json.loads(p.read_text())
         if d.get("format") != "magnav-vecnormalize-1":
-            raise ValueError(f"unknown format {d.get('format')!r}")
+            raise UserInputError(f"unknown format {d.get('format')!r}")
         stats = _Stats(d["mean"], d["var"]) if d["norm_obs"] else None
         if stats is not None and (stats.mean.shape != stats.var.shape or not np.all(np.isfinite(stats.var))):
-            raise ValueError("mean and var must be finite arrays of one shape")
+            raise UserInputError("mean and var must be finite arrays of one shape")
         return stats, float(d["clip_obs"]), float(d["epsilon"])
     except (OSError, ValueError, KeyError, TypeError) as exc:
-        raise ValueError(f"{p}: not a valid normalisation file ({exc}); it is written by `magnav train`") from None
+        raise UserInputError(f"{p}: not a valid normalisation file ({exc}); it is written by `magnav train`") from None
 
 
 def vecnormalize_path(model_path: Path, suffix: str = ".json") -> Path | None:
@@ -143,7 +145,7 @@ def vecnormalize_path(model_path: Path, suffix: str = ".json") -> Path | None:
     return None
 
 
-class UnsafeFileError(ValueError):
+class UnsafeFileError(UserInputError):
     """A policy file needs code execution (pickle) to load; refused unless the caller opts in."""
 
 
@@ -165,7 +167,7 @@ class WeightsPolicy:
                 data = json.loads(zf.read("data"))
                 weights = zf.read("policy.pth")
         except (OSError, KeyError, ValueError, zipfile.BadZipFile) as exc:
-            raise ValueError(f"{path}: not a readable Stable-Baselines3 model ({exc})") from None
+            raise UserInputError(f"{path}: not a readable Stable-Baselines3 model ({exc})") from None
         module = str((data.get("policy_class") or {}).get("__module__", ""))
         if module.startswith("stable_baselines3.sac"):
             from stable_baselines3.sac.policies import SACPolicy as cls
@@ -185,7 +187,7 @@ class WeightsPolicy:
             raise UnsafeFileError(f"{path}: gSDE policies are not supported by the safe loader")
         want = tuple(int(v) for v in (data.get("observation_space") or {}).get("_shape", ()))
         if want != tuple(observation_space.shape):
-            raise ValueError(f"{path}: the policy takes observations of shape {want}, the env gives "
+            raise UserInputError(f"{path}: the policy takes observations of shape {want}, the env gives "
                              f"{tuple(observation_space.shape)}: evaluate it in the env it was trained in")
         self.policy = cls(observation_space, action_space, lambda _: 0.0, **kwargs)
         state = torch.load(io.BytesIO(weights), map_location="cpu", weights_only=True)
@@ -244,7 +246,7 @@ def _load_pickled(path: Path) -> NormalizedPolicy:
         except Exception as exc:  # noqa: BLE001 - try the next algorithm, report all if none fits
             errors.append(f"{cls.__name__}: {exc}")
     if model is None:
-        raise ValueError(f"{path} is not a PPO or SAC model: " + "; ".join(errors))
+        raise UserInputError(f"{path} is not a PPO or SAC model: " + "; ".join(errors))
     norm = vecnormalize_path(path, ".json")
     if norm is not None:
         stats, clip, eps = load_normalization(norm)

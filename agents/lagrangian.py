@@ -31,6 +31,8 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
+from magnav_gym.params import UserInputError
+
 
 @dataclass(frozen=True)
 class LagrangianParams:
@@ -42,7 +44,7 @@ class LagrangianParams:
         for k in ("budget", "lr", "init"):
             v = getattr(self, k)
             if not (np.isfinite(v) and v >= 0):
-                raise ValueError(f"lagrangian.{k} = {v}: must be a finite number >= 0")
+                raise UserInputError(f"lagrangian.{k} = {v}: must be a finite number >= 0")
 
 
 class LagrangianReward(VecEnvWrapper):

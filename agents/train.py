@@ -20,9 +20,17 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from magnav_gym.config import ConfigError, _Loader, config_root, make_config, resolve_config_path, write_run_record
-from magnav_gym.fileio import atomic_write_text
+from magnav_gym.config import (
+    ConfigError,
+    _Loader,
+    config_root,
+    make_config,
+    resolve_config_path,
+    write_run_record,
+)
 from magnav_gym.envs.reward import TERMS
+from magnav_gym.fileio import atomic_write_text
+from magnav_gym.params import UserInputError
 from magnav_gym.registration import ENV_ID
 
 from .factory import VECNORM_FILE, NormalizedPolicy, make_vec_env, save_normalization
@@ -43,7 +51,7 @@ def load_hyperparams(algo: str, path: str | Path | None = None, env_id: str = EN
     """The ``env_id`` entry of an rl_zoo3-format YAML, checked against the algorithm's arguments."""
     algos = _algos()
     if algo not in algos:
-        raise ValueError(f"unknown algorithm {algo!r}: use one of {sorted(algos)}")
+        raise UserInputError(f"unknown algorithm {algo!r}: use one of {sorted(algos)}")
     p = resolve_config_path(path) if path else CONFIG_DIR / f"{algo}.yaml"
     if not p.is_file():
         raise FileNotFoundError(f"hyperparameter file {str(p)!r} not found; pass --config PATH "
@@ -164,17 +172,96 @@ def _checkpoint_callback(every: int, folder: Path):
             if hasattr(env, "obs_rms"):
                 save_normalization(env, folder / f"ckpt_vecnormalize_{n}_steps.json")
             atomic_write(folder / f"ckpt_{n}_steps.zip", lambda fh: self.model.save(fh))
+            for old in checkpoints(folder)[KEEP_CHECKPOINTS:]:  # bounded disk use, however frequent
+                old.unlink(missing_ok=True)
+                old.with_name(old.name.replace("ckpt_", "ckpt_vecnormalize_").replace(".zip", ".json")).unlink(
+                    missing_ok=True)
 
     return _Checkpoints()
 
 
-def latest_checkpoint(folder: Path) -> Path | None:
-    best, best_n = None, -1
+def checkpoints(folder: Path) -> list[Path]:
+    """The checkpoints of a run, newest first."""
+    found = []
     for p in folder.glob("ckpt_*_steps.zip"):
         m = re.fullmatch(r"ckpt_(\d+)_steps", p.stem)
-        if m and int(m.group(1)) > best_n:
-            best, best_n = p, int(m.group(1))
-    return best
+        if m:
+            found.append((int(m.group(1)), p))
+    return [p for _, p in sorted(found, reverse=True)]
+
+
+def latest_checkpoint(folder: Path) -> Path | None:
+    ck = checkpoints(folder)
+    return ck[0] if ck else None
+
+
+def _readable_checkpoint(ck: Path, normalize: bool) -> tuple[int, Path | None] | None:
+    """(num_timesteps, normalisation file) of a checkpoint if its files are whole, else None."""
+    import zipfile
+
+    from .factory import load_normalization, vecnormalize_path
+
+    try:
+        with zipfile.ZipFile(ck) as zf:
+            data = json.loads(zf.read("data"))
+            zf.testzip()
+        steps = int(data["num_timesteps"])
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile):
+        return None
+    norm = vecnormalize_path(ck, ".json")
+    if normalize:
+        if norm is None:
+            return None
+        try:
+            load_normalization(norm)
+        except ValueError:
+            return None
+    return steps, norm
+
+
+MAX_TIMESTEPS = 10**10
+KEEP_CHECKPOINTS = 5  # the newest checkpoints kept (older ones are deleted as new ones are written)
+
+
+def _check_args(timesteps, n_envs, checkpoint_every, eval_every, eval_episodes, threads) -> None:
+    def bad(name, v, rule):
+        raise ConfigError(f"{name} = {v!r}: {rule}")
+
+    if timesteps is not None and not 1 <= int(timesteps) <= MAX_TIMESTEPS:
+        bad("--timesteps", timesteps, f"an integer in 1..{MAX_TIMESTEPS:.0e} env steps")
+    if n_envs is not None and not 1 <= int(n_envs) <= 4096:
+        bad("--n-envs", n_envs, "an integer in 1..4096")
+    if not 100 <= int(checkpoint_every) <= MAX_TIMESTEPS:
+        bad("--checkpoint-every", checkpoint_every, f"an integer in 100..{MAX_TIMESTEPS:.0e} env steps")
+    if not (int(eval_every) == 0 or 100 <= int(eval_every) <= MAX_TIMESTEPS):
+        bad("--eval-every", eval_every, "0 (no evaluation) or at least 100 env steps")
+    if not 1 <= int(eval_episodes) <= 1000:
+        bad("eval_episodes", eval_episodes, "an integer in 1..1000")
+    if not 1 <= int(threads) <= 256:
+        bad("--threads", threads, "an integer in 1..256")
+
+
+def _start_record(algo: str, hp: dict, env_cfg) -> dict:
+    """What a resumed run must share with the run it continues (checked on --resume)."""
+    from magnav_gym import __version__
+    from magnav_gym.config import to_dict
+
+    return {"algo": algo, "hyperparameters": json.loads(json.dumps(hp, default=str)), "env": to_dict(env_cfg),
+            "magnav_gym": __version__}
+
+
+def _check_resume(outdir: Path, start: dict) -> None:
+    f = outdir / "train_start.json"
+    if not f.is_file():
+        raise FileNotFoundError(f"--resume: {outdir} is not a run folder of `magnav train` (no train_start.json); "
+                                "train without --resume, or pass the run's folder as --out")
+    was = json.loads(f.read_text())
+    for key, what, fix in (("algo", "algorithm", "--algo"), ("hyperparameters", "hyperparameters", "--config"),
+                           ("env", "env config", "--env-config"), ("magnav_gym", "magnav-gym version", "")):
+        if was.get(key) != start[key]:
+            how = f"pass the same {fix} as the first run (see {f})" if fix else \
+                f"resume with magnav-gym {was.get(key)}, or train again into another --out"
+            raise ConfigError(f"--resume: the {what} differs from the one {outdir} was started with: {how}")
 
 
 def train(algo: str, *, timesteps: int | None = None, seed: int = 0, out: str | Path | None = None,
@@ -182,17 +269,25 @@ def train(algo: str, *, timesteps: int | None = None, seed: int = 0, out: str | 
           env_overrides: dict | None = None, resume: bool = False,
           n_envs: int | None = None, checkpoint_every: int = 50_000, eval_every: int = 50_000,
           eval_episodes: int = 16, progress: bool = True, quiet: bool = False, threads: int = 1) -> Path:
-    """Train and save ``model.zip`` + ``vecnormalize.pkl`` + ``run.yaml`` + ``train.json`` into ``out``.
+    """Train and save ``model.zip`` + ``vecnormalize.json`` + ``run.yaml`` + ``train.json`` into ``out``.
 
     ``config``: hyperparameters (rl_zoo3 YAML); ``env_config``: the env (an env YAML, as for ``gym.make``),
     with ``env_overrides`` (dotted keys) on top. The resolved env config is written to ``run.yaml``.
+
+    Faults: checkpoints and the final files are written atomically; Ctrl-C saves a checkpoint and says how
+    to resume; ``resume=True`` continues from the newest whole checkpoint (a damaged one is skipped with a
+    warning; a run killed before its first checkpoint starts again in its folder), and refuses when the
+    algorithm, hyperparameters, env config or magnav-gym version differ from the run's first start.
+    Resuming restores the weights and optimiser states (no pickle is loaded); SAC refills its replay buffer.
     """
+    import warnings
+
+    import torch
     from stable_baselines3.common.callbacks import CallbackList
 
     from magnav_gym.fileio import atomic_write
 
-    import torch
-
+    _check_args(timesteps, n_envs, checkpoint_every, eval_every, eval_episodes, threads)
     torch.set_num_threads(int(threads))  # small MLPs: one thread is faster than two here (benchmarked)
     hp = load_hyperparams(algo, config)
     env_cfg = make_config(env_config, overrides=env_overrides)
@@ -200,20 +295,36 @@ def train(algo: str, *, timesteps: int | None = None, seed: int = 0, out: str | 
     hp.pop("n_envs", None)
     total = int(timesteps or hp.pop("n_timesteps", 100_000))
     hp.pop("n_timesteps", None)
+    _check_args(total, n_envs, checkpoint_every, eval_every, eval_episodes, threads)
     policy = hp.pop("policy", "MlpPolicy")
     normalize = hp.pop("normalize", False)
     lag_cfg = hp.pop("lagrangian", None)
-    outdir = Path(out) if out else Path("runs") / "train" / f"{algo}-seed{seed}"
+    outdir = (Path(out) if out else Path("runs") / "train" / f"{algo}-seed{seed}").resolve()
     ckdir = outdir / "checkpoints"
+    start = _start_record(algo, {"policy": policy, "normalize": normalize, "n_envs": n_envs, "seed": seed, **hp,
+                                 **({"lagrangian": lag_cfg} if lag_cfg is not None else {})}, env_cfg)
+    ck = None
     if resume:
-        ck = latest_checkpoint(ckdir)
-        if ck is None:
-            raise FileNotFoundError(f"--resume: no checkpoint in {ckdir}; train without --resume first")
-    elif outdir.exists() and any(outdir.iterdir()):
-        raise FileExistsError(f"{outdir} exists and is not empty: pass --resume to continue it, or another --out")
-    outdir.mkdir(parents=True, exist_ok=True)
+        if not outdir.is_dir():
+            raise FileNotFoundError(f"--resume: {outdir} does not exist; train without --resume first")
+        _check_resume(outdir, start)
+        for cand in checkpoints(ckdir):
+            ok = _readable_checkpoint(cand, bool(normalize))
+            if ok is not None:
+                ck = cand
+                break
+            warnings.warn(f"checkpoint {cand.name} is damaged or lacks its normalisation file: skipped, using an "
+                          "older one", stacklevel=2)
+        if ck is None and not quiet:
+            print(f"--resume: no usable checkpoint in {ckdir}: starting this run again in {outdir}")
+    else:
+        if outdir.exists() and any(outdir.iterdir()):
+            raise FileExistsError(f"{outdir} exists and is not empty: pass --resume to continue it, or another --out")
+        _check_writable(outdir)
+        atomic_write_text(outdir / "train_start.json", json.dumps(start, indent=2))
     cls = _algos()[algo]
     lagrangian = None
+    callbacks_extra = []
     if lag_cfg is not None:
         from .lagrangian import LagrangianCallback, LagrangianParams, last_lambda
 
@@ -224,16 +335,16 @@ def train(algo: str, *, timesteps: int | None = None, seed: int = 0, out: str | 
         except TypeError as exc:
             raise ConfigError(f"lagrangian: {exc} (keys: budget, lr, init)") from None
         lagrangian.validate()
-        if resume and last_lambda(outdir) is not None:
+        if ck is not None and last_lambda(outdir) is not None:
             lagrangian = LagrangianParams(lagrangian.budget, lagrangian.lr, last_lambda(outdir))
-    if resume:
-        from .factory import vecnormalize_path
-
-        norm = vecnormalize_path(ck, ".json")
-        env = make_vec_env(n_envs, seed=seed + 1_000_003, config=env_cfg, norm_path=norm, lagrangian=lagrangian) \
-            if norm else make_vec_env(n_envs, seed=seed + 1_000_003, config=env_cfg, normalize=False,
-                                      lagrangian=lagrangian)
-        model = cls.load(ck, env=env, device="cpu")  # our own checkpoint (pickled optimizer state inside)
+        callbacks_extra.append(LagrangianCallback(outdir))
+    if ck is not None:
+        steps, norm = _readable_checkpoint(ck, bool(normalize))
+        kw = dict(seed=seed + 1_000_003, config=env_cfg, lagrangian=lagrangian)
+        env = make_vec_env(n_envs, norm_path=norm, **kw) if norm else make_vec_env(n_envs, normalize=False, **kw)
+        model = cls(policy, env, seed=seed, tensorboard_log=str(outdir / "tb"), device="cpu", verbose=0, **hp)
+        _restore(model, ck)
+        model.num_timesteps = steps
     else:
         env = make_vec_env(n_envs, seed=seed, config=env_cfg, normalize=normalize, gamma=hp.get("gamma", 0.99),
                            lagrangian=lagrangian)
@@ -241,29 +352,62 @@ def train(algo: str, *, timesteps: int | None = None, seed: int = 0, out: str | 
     t0 = time.perf_counter()
     done = int(model.num_timesteps)
     remaining = max(total - done, 0)
-    callbacks = CallbackList([
-        _checkpoint_callback(checkpoint_every, ckdir),
-        _metrics_callback(eval_every, eval_episodes, 12345, env_cfg, outdir, t0),
-    ] + ([LagrangianCallback(outdir)] if lagrangian is not None else []))
+    ckcb = _checkpoint_callback(checkpoint_every, ckdir)
+    callbacks = CallbackList([ckcb, _metrics_callback(eval_every, eval_episodes, 12345, env_cfg, outdir, t0)]
+                             + callbacks_extra)
     if remaining:
-        model.learn(remaining, callback=callbacks, progress_bar=progress, reset_num_timesteps=not resume,
-                    tb_log_name=algo)
+        try:
+            model.learn(remaining, callback=callbacks, progress_bar=progress, reset_num_timesteps=ck is None,
+                        tb_log_name=algo)
+        except KeyboardInterrupt:
+            ckcb.model = model
+            ckcb.save()
+            raise KeyboardInterrupt(f"interrupted at {model.num_timesteps} env steps (checkpoint saved): resume with "
+                                    f"the same command and --resume --out {outdir}") from None
     wall = time.perf_counter() - t0
     if hasattr(env, "obs_rms"):
         save_normalization(env, outdir / VECNORM_FILE)
     atomic_write(outdir / "model.zip", lambda fh: model.save(fh))
     steps = int(model.num_timesteps) - done
+    earlier = json.loads((outdir / "train.json").read_text()).get("runs", []) if (outdir / "train.json").is_file() \
+        else []
+    this = {"from_checkpoint": ck.name if ck is not None else None, "env_steps": steps, "wall_seconds": wall}
     record = {"algo": algo, "seed": seed, "total_timesteps": int(model.num_timesteps), "n_envs": n_envs,
               "wall_seconds_this_run": wall, "env_steps_per_s": steps / wall if wall > 0 else None,
-              "hyperparameters": {"policy": policy, "normalize": normalize, **hp,
-                                  **({"lagrangian": lag_cfg} if lag_cfg is not None else {})}, "resumed": resume,
-              "torch_threads": int(threads)}
+              "hyperparameters": start["hyperparameters"], "resumed": ck is not None,
+              "torch_threads": int(threads), "runs": earlier + [this]}
     atomic_write_text(outdir / "train.json", json.dumps(record, indent=2, default=str))
     write_run_record(outdir, env_cfg, {"seed": seed}, {"train": record})
     if not quiet:
         print(f"{algo.upper()}: {model.num_timesteps} steps ({steps} this run, {wall:.0f} s, "
               f"{record['env_steps_per_s'] or 0:.0f} env-steps/s); wrote {outdir}/model.zip")
     return outdir
+
+
+def _restore(model, ck: Path) -> None:
+    """Weights, optimiser states and torch variables (SAC's entropy coefficient) of a checkpoint, loaded with
+    ``torch.load(weights_only=True)`` by SB3's own zip reader (no pickled object is read)."""
+    from stable_baselines3.common.save_util import load_from_zip_file
+
+    _, params, variables = load_from_zip_file(str(ck), device="cpu", load_data=False)
+    model.set_parameters(params, exact_match=True, device="cpu")
+    for name, value in (variables or {}).items():
+        obj = model
+        *path, last = f"{name}.data".split(".")
+        for part in path:
+            obj = getattr(obj, part)
+        setattr(obj, last, value.data)
+
+
+def _check_writable(folder: Path) -> None:
+    """Create ``folder`` and write a probe file now, so an unwritable --out fails before any work."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        probe = folder / ".write-probe"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        raise ConfigError(f"--out {folder}: cannot write there ({exc.strerror}); pass a writable folder") from None
 
 
 def parse_seeds(spec: str) -> list[int]:
@@ -280,11 +424,11 @@ def parse_seeds(spec: str) -> list[int]:
             elif part:
                 out.append(int(part))
     except ValueError:
-        raise ValueError(f"--seeds {spec!r}: use a range '0-4' or a list '0,1,2' of non-negative integers") from None
+        raise UserInputError(f"--seeds {spec!r}: use a range '0-4' or a list '0,1,2' of non-negative integers") from None
     if not out or min(out) < 0 or len(set(out)) != len(out):
-        raise ValueError(f"--seeds {spec!r}: non-negative, distinct integers, e.g. 0-4")
+        raise UserInputError(f"--seeds {spec!r}: non-negative, distinct integers, e.g. 0-4")
     if len(out) > 1000:
-        raise ValueError(f"--seeds {spec!r}: at most 1000 seeds")
+        raise UserInputError(f"--seeds {spec!r}: at most 1000 seeds")
     return out
 
 
@@ -302,7 +446,7 @@ def train_seeds(algo: str, seeds: list[int], *, out: str | Path | None = None, q
             if not quiet:
                 print(f"seed {s}: finished earlier ({run}), kept")
         else:
-            resume = latest_checkpoint(run / "checkpoints") is not None
+            resume = (run / "train_start.json").is_file()  # an interrupted seed continues
             train(algo, seed=s, out=run, quiet=quiet, resume=resume, **kwargs)
         walls[s] = json.loads((run / "train.json").read_text())["wall_seconds_this_run"]
     rec = {"algo": algo, "seeds": seeds, "config": str(kwargs.get("config") or CONFIG_DIR / f"{algo}.yaml"),

@@ -6,8 +6,25 @@
 
 from .registration import ENV_ID, register_envs
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
+
+
+def code_version() -> str:
+    """The package version plus a hash of the sources that decide numerical results (physics, env core,
+    references, parameters, controllers, metrics): stored with cached results, so that results computed by
+    other code are recomputed instead of mixed in."""
+    import hashlib
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent
+    h = hashlib.sha1()
+    for rel in sorted(["params.py", "scenarios.py", "metrics.py", "envs/core.py", "envs/spaces.py", "envs/reward.py",
+                       *(f"physics/{p.name}" for p in (root / "physics").glob("*.py")),
+                       *(f"controllers/{p.name}" for p in (root / "controllers").glob("*.py"))]):
+        h.update(rel.encode())
+        h.update((root / rel).read_bytes())
+    return f"{__version__}+{h.hexdigest()[:12]}"
 
 register_envs()
 
-__all__ = ["ENV_ID", "__version__", "register_envs"]
+__all__ = ["ENV_ID", "__version__", "code_version", "register_envs"]

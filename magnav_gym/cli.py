@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 
-def run_episode(scenario: str = "mc", seed: int = 0, seconds: float | None = None, out: str | None = "runs/demo",
+def run_episode(scenario: str = "mc", seed: int = 0, seconds: float | None = None, out: str | None = None,
                 config: str | None = None, quiet: bool = False) -> dict:
     """Run one episode of the paper's mode 1 (position only); write metrics.json, run.yaml, run.png."""
     import gymnasium as gym
@@ -118,7 +118,8 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--config", default=None, help="a YAML env config (instead of --scenario)")
     r.add_argument("--seed", type=int, default=0, help="episode seed (plant, reference and noise)")
     r.add_argument("--seconds", type=float, default=None, help="horizon in s (default: the scenario's)")
-    r.add_argument("--out", default="runs/demo", help="output folder")
+    r.add_argument("--out", default=None, help="output folder (default: a new runs/run-<time>)")
+    r.add_argument("--overwrite", action="store_true", help="write into a non-empty --out (replacing its files)")
     e = sub.add_parser("evaluate", help="evaluate a policy (scripted name or SB3 .zip) on sampled plants")
     e.add_argument("--policy", required=True, help="mode1 | mode2 | mode3 | a shipped policy (ppo, sac, "
                    "ppo-lagrangian) | a run folder or model.zip")
@@ -126,7 +127,8 @@ def main(argv: list[str] | None = None) -> int:
     e.add_argument("--config", default=None, help="a YAML env config (instead of the policy's env + --scenario)")
     e.add_argument("--episodes", type=int, default=100, help="episodes (trials), 1..100000")
     e.add_argument("--seed", type=int, default=7, help="Monte Carlo seed of the trial seeds")
-    e.add_argument("--out", default=None, help="output folder (default results/eval-<policy>-<scenario>)")
+    e.add_argument("--out", default=None, help="output folder (default: a new results/eval-<policy>-<scenario>-<time>)")
+    e.add_argument("--overwrite", action="store_true", help="write into a non-empty --out (replacing its files)")
     e.add_argument("--allow-pickle", action="store_true",
                    help="load SB3 zips and vecnormalize.pkl files with pickle: a crafted file can run any code; "
                         "only for files you trust (default: weights and JSON statistics only)")
@@ -164,24 +166,27 @@ def main(argv: list[str] | None = None) -> int:
                         "(default: the shipped recipes)")
     b.add_argument("--no-sweep", action="store_true", help="skip the mode-3 tuning sweep of the Er-NMax figure")
     b.add_argument("--suite", default=None, help="suite file (default: the shipped configs/benchmark.yaml)")
-    b.add_argument("--out", default=None, help="output folder (default results/benchmark-<time>)")
+    b.add_argument("--out", default=None, help="output folder (default: a new results/benchmark-<time>)")
     args = ap.parse_args(argv)
-    from magnav_gym.config import ConfigError
-    from magnav_gym.params import ParameterError
+    from magnav_gym.params import UserInputError
 
     try:
         if args.cmd == "run":
-            if args.seconds is not None and not (math.isfinite(args.seconds) and args.seconds > 0):
-                ap.error(f"--seconds {args.seconds}: must be > 0")
-            run_episode(args.scenario, args.seed, args.seconds, args.out, args.config)
-        elif args.cmd == "evaluate":
-            from magnav_gym.experiments.evaluate import evaluate
+            from magnav_gym.fileio import output_dir
 
-            if args.episodes < 1:
-                ap.error(f"--episodes {args.episodes}: need at least 1")
-            out = args.out or f"results/eval-{Path(args.policy).stem}-{args.scenario}"
-            evaluate(args.policy, args.scenario, args.episodes, args.seed, out, args.config,
-                     allow_pickle=args.allow_pickle)
+            if args.seconds is not None and not (math.isfinite(args.seconds) and 0 < args.seconds <= 3600):
+                ap.error(f"--seconds {args.seconds}: a duration in (0, 3600] s")
+            out = output_dir(args.out, "run", args.overwrite, root="runs")
+            run_episode(args.scenario, args.seed, args.seconds, str(out), args.config)
+        elif args.cmd == "evaluate":
+            from magnav_gym.experiments.evaluate import MAX_EPISODES, evaluate
+            from magnav_gym.fileio import output_dir
+
+            if not 1 <= args.episodes <= MAX_EPISODES:
+                ap.error(f"--episodes {args.episodes}: an integer in 1..{MAX_EPISODES}")
+            out = output_dir(args.out, f"eval-{Path(args.policy).stem}-{args.scenario}", args.overwrite)
+            evaluate(args.policy, args.scenario, args.episodes, args.seed, str(out), args.config,
+                     allow_pickle=args.allow_pickle, overwrite=True)
         elif args.cmd == "reproduce":
             from magnav_gym.experiments.reproduce import reproduce
 
@@ -225,12 +230,16 @@ def main(argv: list[str] | None = None) -> int:
                 ap.error(f"--trials {args.trials}: need 2..100000")
             benchmark(learned, suite=args.suite, tasks=args.tasks.split(",") if args.tasks else None,
                       trials=args.trials, quick=args.quick, out=args.out, sweep=not args.no_sweep)
-    except (ConfigError, ParameterError, ValueError, FileNotFoundError, FileExistsError) as exc:
+    except (UserInputError, FileNotFoundError, FileExistsError, PermissionError) as exc:
+        # a user's mistake: one line that names it and the fix (anything else is a bug: full traceback)
         msg = str(exc)
         if type(exc).__name__ == "UnsafeFileError" and "--allow-pickle" not in msg:
             msg += " (pass --allow-pickle only if you trust the file)"
         print(f"magnav: error: {msg}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt as exc:
+        print(f"magnav: {exc or 'interrupted'}", file=sys.stderr)
+        return 130
     return 0
 
 

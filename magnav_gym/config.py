@@ -29,13 +29,13 @@ from typing import Any
 import yaml
 
 from .fileio import atomic_write_text  # noqa: F401 - re-exported (older imports)
-from .params import ParameterError, PlantParams, profile
+from .params import ParameterError, PlantParams, UserInputError, profile
 from .scenarios import RandomizationParams, ScenarioParams, scenario
 from .envs.reward import RewardParams
 from .envs.spaces import ActionParams, ObservationParams
 
 
-class ConfigError(ValueError):
+class ConfigError(UserInputError):
     """A config file or mapping is wrong; the message names the key and the fix."""
 
 

@@ -20,6 +20,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
+from .params import UserInputError
 from .physics.plant import D_E2_INT, D_E_ABS_MAX, D_N2_INT, D_N_MAX, D_N_OVER_TIME
 
 KEYS = ("Er", "ErMax", "In", "NMax", "N_rms", "T_over", "smoothness", "T")
@@ -99,7 +100,7 @@ def compute(log: np.ndarray, period: float, actions: np.ndarray | None = None,
         if actions is not None:
             actions = np.asarray(actions, dtype=float)[:, None, :]
     if lg.ndim != 3 or lg.shape[0] == 0:
-        raise ValueError(f"log must have shape (K>0, N, D), got {np.shape(log)}")
+        raise UserInputError(f"log must have shape (K>0, N, D), got {np.shape(log)}")
     n = lg.shape[1]
     acc = MetricAccumulator(n, period)
     prev = np.zeros((n, 2)) if initial_actions is None else np.asarray(initial_actions, float)

@@ -31,7 +31,12 @@ def _p(default: Any, unit: str, source: str, doc: str = "") -> Any:
     return field(default=default, metadata={"unit": unit, "source": source, "doc": doc})
 
 
-class ParameterError(ValueError):
+class UserInputError(ValueError):
+    """Bad input from a user (a value, a config, a file, an argument): the message names the problem and
+    the fix. The command line prints these as one line; any other exception is a bug and shows its traceback."""
+
+
+class ParameterError(UserInputError):
     """A parameter value is non-physical or inconsistent; the message names it and the fix."""
 
 

@@ -19,6 +19,8 @@ import sys
 
 import numpy as np
 
+from .params import UserInputError
+
 SEED = 2026
 EPISODES = 100
 FILE = "reference_scores.json"
@@ -34,7 +36,7 @@ def reference_scores() -> dict[str, dict[str, float]]:
 def normalized_score(env_id: str, episode_return) -> np.ndarray | float:
     ref = reference_scores()
     if env_id not in ref:
-        raise ValueError(f"no reference scores for {env_id!r}; tasks: {sorted(ref)}")
+        raise UserInputError(f"no reference scores for {env_id!r}; tasks: {sorted(ref)}")
     lo, hi = ref[env_id]["random"], ref[env_id]["mode3"]
     out = 100.0 * (np.asarray(episode_return, dtype=float) - lo) / (hi - lo)
     return float(out) if out.ndim == 0 else out

@@ -86,7 +86,7 @@ def test_training_errors(confs, tmp_path):
         load_hyperparams("ppo", bad)
     with pytest.raises(ValueError, match="unknown algorithm"):
         load_hyperparams("dqn")
-    with pytest.raises(FileNotFoundError, match="no checkpoint"):
+    with pytest.raises(FileNotFoundError, match="does not exist"):
         train("ppo", config=confs / "ppo.yaml", out=tmp_path / "none", resume=True, quiet=True, progress=False)
     with pytest.raises(FileNotFoundError, match="not found"):
         make_vec_env(1, norm_path=tmp_path / "missing.json")

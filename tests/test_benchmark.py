@@ -89,7 +89,7 @@ def test_benchmark_end_to_end_with_a_two_seed_recipe(tmp_path):
     conf.write_text("MagNav-v0:\n  n_envs: 2\n  n_timesteps: 128\n  policy: MlpPolicy\n  normalize: true\n"
                     "  n_steps: 64\n  batch_size: 32\n  n_epochs: 1\n  policy_kwargs:\n    net_arch: [8, 8]\n")
     rec = train_seeds("ppo", [0, 1], out=tmp_path / "recipe", config=conf,
-                      env_config=config_root() / "env" / "train_general.yaml", eval_every=64, eval_episodes=2,
+                      env_config=config_root() / "env" / "train_general.yaml", eval_every=128, eval_episodes=2,
                       progress=False, quiet=True)
     assert (rec / "recipe.json").is_file() and (rec / "seed1" / "curve.csv").is_file()
     out = benchmark({"tiny": str(rec / "seed*")}, tasks=["monte_carlo", "transit"], trials=6, quick=True,

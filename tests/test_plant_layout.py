@@ -1,7 +1,6 @@
 """The kernels' packed layouts: every index constant names its field, and the layouts agree with the
 packing code (a newcomer who adds a field in the wrong place gets a failing test, not wrong physics)."""
 
-import numpy as np
 
 from magnav_gym.envs import core
 from magnav_gym.params import profile

@@ -16,15 +16,29 @@ def test_pareto_front_by_hand():
 
 
 def test_quick_reproduce_interrupted_then_resumed(tmp_path):
+    """Interrupted after two chunks; then one chunk truncated (a kill during a copy) and the other replaced by
+    another stage's file: resume recomputes both (with a warning), keeps what is valid, and the results are
+    those of the seeds, not of the damaged files."""
+    import numpy as np
+
     out = tmp_path / "rq"
     with pytest.raises(KeyboardInterrupt):
-        reproduce(str(out), quick=True, trials=4, progress=False, quiet=True, _stop_after_chunks=1)
+        reproduce(str(out), quick=True, trials=4, progress=False, quiet=True, _stop_after_chunks=2)
     first = sorted(p.name for p in (out / "mc").glob("*.npz"))
-    assert first == ["mode1_0000.npz"]  # one finished chunk kept, nothing half-written
+    assert first == ["mode1_0000.npz", "mode2_0000.npz"]  # finished chunks kept, nothing half-written
     assert not list(out.rglob(".*tmp*"))
-    mtime = (out / "mc" / "mode1_0000.npz").stat().st_mtime_ns
-    path = reproduce(str(out), resume=True, progress=False, quiet=True)
-    assert (out / "mc" / "mode1_0000.npz").stat().st_mtime_ns == mtime  # not redone
+    good = dict(np.load(out / "mc" / "mode1_0000.npz"))
+    mode2 = (out / "mc" / "mode2_0000.npz").read_bytes()
+    (out / "mc" / "mode1_0000.npz").write_bytes(mode2[: len(mode2) // 2])  # truncated
+    (out / "table4").mkdir(exist_ok=True)
+    (out / "table4" / "data.npz").write_bytes(mode2)  # another stage's file in its place
+    mtime = (out / "mc" / "mode2_0000.npz").stat().st_mtime_ns
+    with pytest.warns(UserWarning, match="recomputing"):
+        path = reproduce(str(out), resume=True, progress=False, quiet=True)
+    assert (out / "mc" / "mode2_0000.npz").stat().st_mtime_ns == mtime  # a valid chunk is not redone
+    again = dict(np.load(out / "mc" / "mode1_0000.npz"))
+    for k in ("seeds", "Er", "NMax"):
+        np.testing.assert_array_equal(again[k], good[k])  # recomputed to the same numbers
     report = (path / "report.md").read_text()
     for section in ("Table 4", "Table 5", "Table 2", "Table 6", "Figure 9", "Checks against"):
         assert section in report
@@ -43,3 +57,9 @@ def test_reproduce_errors(tmp_path):
         reproduce(str(tmp_path / "full"), quick=True, quiet=True, progress=False)
     with pytest.raises(FileNotFoundError, match="resume"):
         reproduce(str(tmp_path / "missing"), resume=True, quiet=True, progress=False)
+    with pytest.raises(FileNotFoundError, match="settings.json"):
+        reproduce(str(tmp_path / "full"), resume=True, quiet=True, progress=False)
+    (tmp_path / "part").mkdir()
+    (tmp_path / "part" / "settings.json").write_text('{"quick": true, "trials": 4}')
+    with pytest.raises(ValueError, match="--trials 4"):
+        reproduce(str(tmp_path / "part"), resume=True, trials=8, quiet=True, progress=False)

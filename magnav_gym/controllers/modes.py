@@ -23,7 +23,7 @@ import numpy as np
 
 from ..config import EnvConfig, make_config
 from ..envs.spaces import ObservationLayout, action_for_setpoints, apply_actions
-from ..params import force_scale
+from ..params import UserInputError, force_scale
 from ..physics.forces import force_table
 from .estimator import WINDOW, SavitzkyGolay, magnetic_force_estimate
 from .inverse import ForceMap, solve_window
@@ -83,7 +83,7 @@ class ScriptedPolicy:
         n = obs.shape[0]
         st = self.initial_state(n) if state is None else np.array(state, dtype=np.float64, copy=True)
         if st.shape != (n, STATE_SIZE):
-            raise ValueError(f"{self.name}: state has shape {st.shape}, expected ({n}, {STATE_SIZE}); "
+            raise UserInputError(f"{self.name}: state has shape {st.shape}, expected ({n}, {STATE_SIZE}); "
                              "pass the state returned by the previous predict() or None")
         if episode_start is not None:
             rows = np.flatnonzero(np.asarray(episode_start, dtype=bool).reshape(-1))
@@ -211,7 +211,7 @@ def make_policy(name: str, config=None, **kwargs) -> ScriptedPolicy:
     try:
         cls = POLICIES[name]
     except KeyError:
-        raise ValueError(f"unknown policy {name!r}: scripted policies are {sorted(POLICIES)}, or pass the "
+        raise UserInputError(f"unknown policy {name!r}: scripted policies are {sorted(POLICIES)}, or pass the "
                          "path of a Stable-Baselines3 .zip") from None
     return cls(config, **kwargs)
 

@@ -18,18 +18,37 @@ import numpy as np
 
 from .. import metrics as _metrics
 from ..config import EnvConfig
-from ..params import force_scale
+from ..metrics import accumulate
+from ..params import UserInputError, force_scale
 from ..physics import plant as P
 from ..physics.forces import force_table
-from ..metrics import accumulate
 from ..physics.reference import as_row, reference_at
 from ..scenarios import apply_perturbation
 from . import reward as R
 from .reward import frame_terms
-from .spaces import (OBS_AHEAD_REL, OBS_BOUND, OBS_CAM_MOTION, OBS_CMD_X_REL, OBS_ERROR, OBS_PHI_CAM,
-                     OBS_PREV_ATH, OBS_PREV_AX, OBS_THETA_M, OBS_X_CAM, OBS_X_M, OBS_X_M_REL, OBS_X_REF,
-                     OBS_X_REF_AHEAD, OBS_X_REF_DOT, ObservationLayout, _apply_actions, action_limits,
-                     action_space, apply_actions, raise_bad_action)
+from .spaces import (
+    OBS_AHEAD_REL,
+    OBS_BOUND,
+    OBS_CAM_MOTION,
+    OBS_CMD_X_REL,
+    OBS_ERROR,
+    OBS_PHI_CAM,
+    OBS_PREV_ATH,
+    OBS_PREV_AX,
+    OBS_THETA_M,
+    OBS_X_CAM,
+    OBS_X_M,
+    OBS_X_M_REL,
+    OBS_X_REF,
+    OBS_X_REF_AHEAD,
+    OBS_X_REF_DOT,
+    ObservationLayout,
+    _apply_actions,
+    action_limits,
+    action_space,
+    apply_actions,
+    raise_bad_action,
+)
 
 NOISE_BLOCK = 512  # frames of camera noise drawn at once per env (same stream for any batch size)
 
@@ -92,7 +111,7 @@ def _option(options: dict, key: str, default: float, unit: str, lo: float, hi: f
     v = options[key]
     if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)) or not math.isfinite(v) \
             or not lo <= v <= hi:
-        raise ValueError(f"reset option {key!r} = {v!r} {unit}: must be a finite number in [{lo:g}, {hi:g}] {unit}")
+        raise UserInputError(f"reset option {key!r} = {v!r} {unit}: must be a finite number in [{lo:g}, {hi:g}] {unit}")
     return float(v)
 
 
@@ -340,7 +359,7 @@ class MagNavCore:
         options = dict(options or {})
         unknown = set(options) - {"perturbation", "reference", "x0", "x_m0", "theta0"}
         if unknown:
-            raise ValueError(f"unknown reset option(s) {sorted(unknown)}; valid: perturbation, reference, "
+            raise UserInputError(f"unknown reset option(s) {sorted(unknown)}; valid: perturbation, reference, "
                              "x0, x_m0, theta0")
         idx = np.asarray(idx, dtype=np.int64).reshape(-1)
         drive = self.base_params.drive
@@ -352,7 +371,7 @@ class MagNavCore:
             pert = options["perturbation"]
             if not isinstance(pert, dict) or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
                                                      and math.isfinite(v) for v in pert.values()):
-                raise ValueError(f"reset option 'perturbation' = {pert!r}: a mapping of parameter names to "
+                raise UserInputError(f"reset option 'perturbation' = {pert!r}: a mapping of parameter names to "
                                  "finite numbers, e.g. {'contact.rolling_k0': 1.2e-4}")
             apply_perturbation(self.base_params, dict(pert))  # raises ParameterError (names the field) now
         ref_option = as_row(options["reference"]) if "reference" in options else None
@@ -426,7 +445,7 @@ class MagNavCore:
                 raw_a = raw_a.reshape(1, 2)
             else:
                 want = "(2,)" if self.num_envs == 1 else f"({self.num_envs}, 2)"
-                raise ValueError(f"actions have shape {raw_a.shape}, expected {want}: one (a_x, a_theta) pair "
+                raise UserInputError(f"actions have shape {raw_a.shape}, expected {want}: one (a_x, a_theta) pair "
                                  "per env")
         post = self._post_args()
         if skip is None:
@@ -491,7 +510,7 @@ class MagNavCore:
             self._radius[i] = p.mo.radius
             self._sigma[i] = (sens.position_noise, sens.rotation_noise * p.mo.radius)
             if sens.latency_frames >= self.cam.shape[1] - self.config.observation.history_depth:
-                raise ValueError(f"latency {sens.latency_frames} frames exceeds the camera buffer; randomise "
+                raise UserInputError(f"latency {sens.latency_frames} frames exceeds the camera buffer; randomise "
                                  "sensor.latency_frames only through the config's randomisation")
             self._lat[i] = sens.latency_frames
 

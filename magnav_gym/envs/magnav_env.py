@@ -7,6 +7,7 @@ from typing import Any
 import gymnasium as gym
 
 from ..config import EnvConfig, make_config, to_dict
+from ..params import UserInputError
 from ..physics import plant as P
 from .core import MagNavCore
 
@@ -177,7 +178,7 @@ class MagNavEnv(gym.Env):
                  scenario: str | None = None, overrides: dict[str, Any] | None = None,
                  render_mode: str | None = None):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode {render_mode!r} is not supported; use 'rgb_array' or None")
+            raise UserInputError(f"render_mode {render_mode!r} is not supported; use 'rgb_array' or None")
         self.config = make_config(config, profile_name=profile, scenario_name=scenario, overrides=overrides)
         self.core = MagNavCore(self.config, 1)
         self.observation_space = self.core.observation_space

@@ -44,6 +44,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from ..params import UserInputError
+
 __all__ = [
     "render_frame", "view_geometry", "gauge_rect", "ViewGeometry",
     "REGIME_COLORS", "NORTH_COLOR", "SOUTH_COLOR", "GAUGE_OK_COLOR", "GAUGE_OVER_COLOR",
@@ -313,14 +315,14 @@ def _edge_arrow(img: np.ndarray, col: float, row: float, direction: int, size: f
 def _finite(name: str, v) -> float:
     f = float(v)
     if not math.isfinite(f):
-        raise ValueError(f"render_frame: {name} = {v!r} is not finite")
+        raise UserInputError(f"render_frame: {name} = {v!r} is not finite")
     return f
 
 
 def _positive(name: str, v) -> float:
     f = _finite(name, v)
     if f <= 0.0:
-        raise ValueError(f"render_frame: {name} = {v!r} must be > 0")
+        raise UserInputError(f"render_frame: {name} = {v!r} must be > 0")
     return f
 
 
@@ -365,11 +367,11 @@ def render_frame(*, x, x_m, theta_m, x_ref, normal_force, force_x, force_z, n_li
     if t_max is not None:
         t_max = _positive("t_max", t_max)
     if isinstance(width, bool) or isinstance(height, bool) or int(width) != width or int(height) != height:
-        raise ValueError(f"render_frame: width, height = {width!r}, {height!r} must be integers")
+        raise UserInputError(f"render_frame: width, height = {width!r}, {height!r} must be integers")
     width = int(width)
     height = int(height)
     if width < MIN_WIDTH or height < MIN_HEIGHT:
-        raise ValueError(f"render_frame: frame {width}x{height} is smaller than {MIN_WIDTH}x{MIN_HEIGHT}")
+        raise UserInputError(f"render_frame: frame {width}x{height} is smaller than {MIN_WIDTH}x{MIN_HEIGHT}")
 
     g = view_geometry(x=x, x_m=x_m, radius=radius, view_half_width=view_half_width,
                       channel_height=channel_height, width=width, height=height)

@@ -18,6 +18,7 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 from ..config import EnvConfig, make_config
+from ..params import UserInputError
 from .core import MagNavCore
 from .vector_env import PER_ENV_ATTRS
 
@@ -27,7 +28,7 @@ class MagNavSB3VecEnv(VecEnv):
                  profile: str | None = None, scenario: str | None = None,
                  overrides: dict[str, Any] | None = None, seed: int | None = None):
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or not 1 <= num_envs <= 1_000_000:
-            raise ValueError(f"num_envs = {num_envs!r}: an integer in 1..1000000")
+            raise UserInputError(f"num_envs = {num_envs!r}: an integer in 1..1000000")
         self.config = make_config(config, profile_name=profile, scenario_name=scenario, overrides=overrides)
         self.core = MagNavCore(self.config, int(num_envs))
         self.render_mode = None
@@ -107,7 +108,7 @@ class MagNavSB3VecEnv(VecEnv):
         if attr_name in PER_ENV_ATTRS or attr_name in ("config", "core", "num_envs"):
             raise AttributeError(f"set_attr({attr_name!r}): set it through the config when building the env")
         if indices is not None and len(list(self._get_indices(indices))) != self.num_envs:
-            raise ValueError("set_attr: the sub-envs share one batched core; set an attribute for all of them")
+            raise UserInputError("set_attr: the sub-envs share one batched core; set an attribute for all of them")
         setattr(self, attr_name, value)
 
     def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs):

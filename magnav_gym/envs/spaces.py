@@ -9,7 +9,7 @@ import numba as nb
 import numpy as np
 from gymnasium import spaces
 
-from ..params import ParameterError
+from ..params import ParameterError, UserInputError
 
 
 def _f(default, unit, doc=""):
@@ -89,7 +89,7 @@ def apply_actions(actions, command: np.ndarray, p: ActionParams, limits: np.ndar
 
 def raise_bad_action(raw: np.ndarray, bad: int):
     i, j = divmod(bad, 2)
-    raise ValueError(f"action contains a non-finite value {raw[i, j]!r} at index {(i, j)}: "
+    raise UserInputError(f"action contains a non-finite value {raw[i, j]!r} at index {(i, j)}: "
                      "actions must be finite numbers in [-1, 1] (a diverged policy?)")
 
 
@@ -206,5 +206,5 @@ class ObservationLayout:
         """Raise a clear error if a controller needs entries this layout lacks."""
         missing = [n for n in names if n not in self.index]
         if missing:
-            raise ValueError(f"{who} needs the observation entries {missing}, which observation.frame = "
+            raise UserInputError(f"{who} needs the observation entries {missing}, which observation.frame = "
                              f"{self.params.frame!r} does not have; use observation.frame: absolute")

@@ -14,6 +14,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from ..config import EnvConfig, make_config
+from ..params import UserInputError
 from .core import MagNavCore
 
 PER_ENV_ATTRS = ("params", "perturbation", "reference")  # one value per sub-env (rows of the core)
@@ -47,15 +48,15 @@ class MagNavVectorEnv(VectorEnv):
                  max_episode_steps: int | None = None,
                  autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP):
         if render_mode is not None:
-            raise ValueError("the vector env does not render; use gym.make('MagNav-v0', render_mode=...)")
+            raise UserInputError("the vector env does not render; use gym.make('MagNav-v0', render_mode=...)")
         self.config = make_config(config, profile_name=profile, scenario_name=scenario, overrides=overrides)
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or not 1 <= num_envs <= 1_000_000:
-            raise ValueError(f"num_envs = {num_envs!r}: an integer in 1..1000000")
+            raise UserInputError(f"num_envs = {num_envs!r}: an integer in 1..1000000")
         self.num_envs = int(num_envs)
         try:
             self.autoreset_mode = AutoresetMode(autoreset_mode)
         except ValueError:
-            raise ValueError(f"autoreset_mode = {autoreset_mode!r}: one of "
+            raise UserInputError(f"autoreset_mode = {autoreset_mode!r}: one of "
                              f"{[m.value for m in AutoresetMode]}") from None
         self.metadata = dict(self.metadata, autoreset_mode=self.autoreset_mode)
         self.core = MagNavCore(self.config, self.num_envs)
@@ -82,14 +83,14 @@ class MagNavVectorEnv(VectorEnv):
             seeds = [None if seed is None else seed + i for i in range(self.num_envs)]
         else:
             if len(seed) != self.num_envs:
-                raise ValueError(f"{len(seed)} seeds for {self.num_envs} envs")
+                raise UserInputError(f"{len(seed)} seeds for {self.num_envs} envs")
             seeds = list(seed)
         options = dict(options or {})
         mask = options.pop("reset_mask", None)
         if mask is not None:
             mask = np.asarray(mask, dtype=bool).reshape(-1)
             if mask.shape != (self.num_envs,):
-                raise ValueError(f"options['reset_mask'] has shape {mask.shape}, expected ({self.num_envs},)")
+                raise UserInputError(f"options['reset_mask'] has shape {mask.shape}, expected ({self.num_envs},)")
         idx = np.arange(self.num_envs) if mask is None else np.flatnonzero(mask)
         self._needs_reset[idx] = True  # stays so if the reset fails
         obs, env_infos = self.core.reset_envs(idx, [seeds[i] for i in idx], options or None)
@@ -167,8 +168,8 @@ class MagNavVectorEnv(VectorEnv):
             raise AttributeError(f"set_attr({name!r}): set it through the config when building the env")
         if isinstance(values, (list, tuple)):
             if len(values) != self.num_envs:
-                raise ValueError(f"set_attr: {len(values)} values for {self.num_envs} envs")
+                raise UserInputError(f"set_attr: {len(values)} values for {self.num_envs} envs")
             if any(v is not values[0] and v != values[0] for v in values):
-                raise ValueError(f"set_attr({name!r}): the sub-envs share one value (one batched core)")
+                raise UserInputError(f"set_attr({name!r}): the sub-envs share one value (one batched core)")
             values = values[0]
         setattr(self, name, values)

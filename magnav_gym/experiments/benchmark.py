@@ -25,6 +25,7 @@ import numpy as np
 
 from ..config import ConfigError, EnvConfig, TerminationParams, from_dict, load_yaml, make_config
 from ..metrics import KEYS
+from ..params import UserInputError
 from .rollout import rollout, trial_seeds
 
 SPLITS = ("train", "test")
@@ -63,7 +64,7 @@ class Suite:
         for t in self.tasks:
             if t.name == name:
                 return t
-        raise ValueError(f"unknown task {name!r}; tasks of {self.path}: {[t.name for t in self.tasks]}")
+        raise UserInputError(f"unknown task {name!r}; tasks of {self.path}: {[t.name for t in self.tasks]}")
 
 
 def load_suite(path: str | Path | None = None) -> Suite:
@@ -251,14 +252,19 @@ def _sweep_grid(quick: bool) -> tuple[np.ndarray, np.ndarray]:
 def mode3_sweep(task: Task, seeds: list[int], quick: bool = False, progress: bool = False) -> dict[str, np.ndarray]:
     """Mean Er and NMax of every Figure-9 tuning of mode 3 over ``seeds`` (one batched rollout)."""
     from ..controllers import Mode3
+    from .rollout import MAX_BATCH
 
     ns, kf = _sweep_grid(quick)
     k = len(seeds)
-    pol = Mode3(task.config, n_star=np.repeat(ns, k), k_f=np.repeat(kf, k))
-    r = rollout(pol, task.config, list(seeds) * len(ns), progress=progress, desc=f"{task.name} sweep")
-    shape = (len(ns), k)
-    return {"n_star": ns, "k_f": kf, **{m: np.asarray(r.metrics[m]).reshape(shape).mean(axis=1)
-                                       for m in ("Er", "NMax")}}
+    per = max(1, MAX_BATCH // k)  # tunings per batched rollout (the policy holds one tuning per env)
+    out = {"Er": [], "NMax": []}
+    for j in range(0, len(ns), per):
+        g_ns, g_kf = ns[j:j + per], kf[j:j + per]
+        pol = Mode3(task.config, n_star=np.repeat(g_ns, k), k_f=np.repeat(g_kf, k))
+        r = rollout(pol, task.config, list(seeds) * len(g_ns), progress=progress, desc=f"{task.name} sweep")
+        for m in out:
+            out[m].append(np.asarray(r.metrics[m]).reshape(len(g_ns), k).mean(axis=1))
+    return {"n_star": ns, "k_f": kf, **{m: np.concatenate(v) for m, v in out.items()}}
 
 
 def benchmark(learned: dict[str, str | Path] | None = None, *, scripted=SCRIPTED, suite: str | Path | None = None,
@@ -269,12 +275,11 @@ def benchmark(learned: dict[str, str | Path] | None = None, *, scripted=SCRIPTED
 
     learned: recipe name -> a shipped recipe folder, a run folder, or a glob of run folders (one per
     training seed); default: the shipped recipes. ``quick``: 50 trials per task and a coarse sweep."""
-    import datetime as dt
     import json
     import time
 
     from ..config import versions, write_run_record
-    from ..fileio import atomic_write_text, save_npz
+    from ..fileio import atomic_write_text, output_dir, save_npz
     from . import stats as S
 
     t_start = time.perf_counter()
@@ -284,17 +289,13 @@ def benchmark(learned: dict[str, str | Path] | None = None, *, scripted=SCRIPTED
     chosen = [su.task(t) for t in tasks] if tasks else list(su.tasks)
     n = trials or (50 if quick else su.trials)
     if not 2 <= n <= 100_000:
-        raise ValueError(f"trials = {n}: need 2..100000")
+        raise UserInputError(f"trials = {n}: need 2..100000")
     seeds = suite_seeds(su, n)
     recipes = {k: recipe_seeds(k, v) for k, v in (learned if learned is not None else shipped_recipes()).items()}
     controllers = [Controller(m, "scripted") for m in scripted] + [Controller("random", "random")]
     for seeds_of in recipes.values():
         controllers += seeds_of
-    stamp = dt.datetime.now().strftime("%Y%m%d-%H%M%S")
-    outdir = Path(out) if out else Path("results") / f"benchmark-{stamp}{'-quick' if quick else ''}"
-    if outdir.exists() and any(outdir.iterdir()):
-        raise FileExistsError(f"{outdir} exists and is not empty: pass another --out (nothing is overwritten)")
-    outdir.mkdir(parents=True, exist_ok=True)
+    outdir = output_dir(out, "benchmark-quick" if quick else "benchmark")  # checked before any work
 
     results: dict[str, dict[str, dict[str, np.ndarray]]] = {}  # task -> controller label -> metrics
     sweeps: dict[str, dict[str, np.ndarray]] = {}

@@ -16,11 +16,11 @@ from pathlib import Path
 import numpy as np
 
 from ..config import EnvConfig, make_config, to_dict, write_run_record
-from ..fileio import atomic_write_text
 from ..controllers import POLICIES, make_policy
+from ..fileio import atomic_write_text, output_dir
 from ..metrics import DISPLAY, KEYS, UNITS
+from ..params import UserInputError
 from .rollout import rollout, trial_seeds
-
 
 
 def shipped_policies() -> dict[str, Path]:
@@ -62,7 +62,7 @@ def load_policy(name_or_path: str, config: EnvConfig, allow_pickle: bool = False
     if path.is_dir() and (path / "model.zip").is_file():
         path = path / "model.zip"
     if path.suffix != ".zip":
-        raise ValueError(f"unknown policy {name_or_path!r}: use one of {sorted(POLICIES) + sorted(shipped)} "
+        raise UserInputError(f"unknown policy {name_or_path!r}: use one of {sorted(POLICIES) + sorted(shipped)} "
                          "or the path of a Stable-Baselines3 .zip")
     if not path.is_file():
         raise FileNotFoundError(f"policy file {str(path)!r} not found; train one with `magnav train` or "
@@ -90,7 +90,7 @@ def _check_trained_config(path: Path, config: EnvConfig) -> None:
             continue
         want = from_dict(type(have), trained[part], part)  # fields added since then take their defaults
         if want != have:
-            raise ValueError(f"{path} was trained with {part} = {to_dict(want)}, but the evaluation env has "
+            raise UserInputError(f"{path} was trained with {part} = {to_dict(want)}, but the evaluation env has "
                              f"{part} = {to_dict(have)}: evaluate it with a --config that matches {rec}")
 
 
@@ -145,11 +145,18 @@ def trials_csv(r) -> str:
     return buf.getvalue()
 
 
+MAX_EPISODES = 100_000
+
+
 def evaluate(policy: str, scenario: str = "mc", episodes: int = 100, seed: int = 7, out: str | None = None,
              config=None, overrides: dict | None = None, progress: bool = True, quiet: bool = False,
-             allow_pickle: bool = False) -> dict:
-    if episodes < 1:
-        raise ValueError(f"episodes = {episodes}: need at least 1")
+             allow_pickle: bool = False, overwrite: bool = False) -> dict:
+    """Evaluate ``policy`` on ``episodes`` sampled plants; with ``out``, write the files there (an existing
+    non-empty folder is refused unless ``overwrite``; checked before the evaluation runs)."""
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or not 1 <= episodes <= MAX_EPISODES:
+        raise UserInputError(f"episodes = {episodes!r}: an integer in 1..{MAX_EPISODES}")
+    if out is not None:
+        out = str(output_dir(out, "eval", overwrite))
     if config is None:  # a learned policy brings the env it was trained in
         config = policy_env_config(policy)
         cfg = make_config(config, scenario_name=scenario, overrides=overrides)

@@ -26,10 +26,12 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import code_version
 from ..config import make_config, to_dict, versions, write_run_record
-from ..fileio import atomic_write_text, save_figure, save_npz
 from ..controllers import Mode3, make_policy
+from ..fileio import atomic_write_text, save_figure, save_npz
 from ..metrics import DISPLAY, KEYS, fmt
+from ..params import UserInputError
 from . import stats as S
 from .rollout import rollout, trial_seeds
 
@@ -59,7 +61,12 @@ def _rel(ours: float, paper: float | None) -> str:
 
 
 class _Run:
-    """The results folder: atomic writes, and 'done' checks for --resume."""
+    """The results folder: atomic writes, and checked reuse for --resume.
+
+    Every data file carries ``_meta``: the stage, its settings and the code version
+    (``magnav_gym.code_version``). ``load_valid`` returns a file's arrays only if it reads whole and its
+    meta matches what the stage would compute now; otherwise (truncated, from another mode or setting, from
+    other code, other seeds) it warns and returns None, and the stage recomputes it."""
 
     def __init__(self, path: Path):
         self.path = path
@@ -68,12 +75,36 @@ class _Run:
     def has(self, name: str) -> bool:
         return (self.path / name).is_file()
 
-    def save_npz(self, name: str, **arrays) -> None:
+    def save_npz(self, name: str, meta: dict | None = None, **arrays) -> None:
+        if meta is not None:
+            arrays["_meta"] = np.array(json.dumps({**meta, "code": code_version()}, sort_keys=True))
         save_npz(self.path / name, **arrays)
 
     def load_npz(self, name: str) -> dict:
         with np.load(self.path / name, allow_pickle=False) as z:
             return {k: z[k] for k in z.files}
+
+    def load_valid(self, name: str, meta: dict, seeds=None) -> dict | None:
+        if not self.has(name):
+            return None
+        import warnings
+
+        why = None
+        try:
+            data = self.load_npz(name)
+            got = json.loads(str(data.pop("_meta"))) if "_meta" in data else None
+        except (OSError, ValueError, KeyError, EOFError) as exc:  # truncated or not an npz
+            data, got, why = None, None, f"unreadable ({type(exc).__name__})"
+        want = {**meta, "code": code_version()}
+        if why is None and got != json.loads(json.dumps(want, sort_keys=True)):
+            diff = sorted(k for k in set(want) | set(got or {}) if (got or {}).get(k) != want.get(k))
+            why = f"made with other {', '.join(diff)}" if got else "has no provenance"
+        if why is None and seeds is not None and not np.array_equal(data.get("seeds"), np.asarray(seeds)):
+            why = "made for other trial seeds"
+        if why is not None:
+            warnings.warn(f"{self.path / name} {why}: recomputing it", stacklevel=3)
+            return None
+        return data
 
     def text(self, name: str, text: str) -> None:
         atomic_write_text(self.path / name, text)
@@ -91,15 +122,19 @@ def _monte_carlo(run: _Run, tag: str, overrides: dict, n: int, seed: int, chunk:
         parts = []
         for c0 in range(0, n, chunk):
             name = f"{tag}/{mode}_{c0:04d}.npz"
-            if not run.has(name):
+            meta = {"stage": tag, "mode": mode, "overrides": overrides, "seed": seed, "first": c0}
+            data = run.load_valid(name, meta, seeds[c0:c0 + chunk])
+            if data is None:
                 if stop_after is not None and done_chunks >= stop_after:
                     raise KeyboardInterrupt(f"stopped after {stop_after} chunk(s) (test hook)")
                 r = rollout(make_policy(mode, cfg), cfg, seeds[c0:c0 + chunk], progress=progress,
                             desc=f"{tag} {mode} {c0}")
-                run.save_npz(name, seeds=np.array(r.seeds, dtype=np.int64),
+                run.save_npz(name, meta, seeds=np.array(r.seeds, dtype=np.int64),
                              terminated=r.terminated, **{k: r.metrics[k] for k in KEYS})
                 done_chunks += 1
-            parts.append(run.load_npz(name))
+                data = run.load_npz(name)
+                data.pop("_meta")
+            parts.append(data)
         out[mode] = {k: np.concatenate([p[k] for p in parts]) for k in KEYS + ("seeds", "terminated")}
     return out
 
@@ -108,8 +143,9 @@ def _table4(run: _Run, progress: bool) -> dict:
     overrides = {"scenario": "sim", "randomization.enabled": False}
     cfg = make_config(scenario_name="sim", overrides={"randomization.enabled": False})
     res, traces = {}, {}
-    if run.has("table4/data.npz"):
-        z = run.load_npz("table4/data.npz")
+    meta = {"stage": "table4", "overrides": overrides}
+    z = run.load_valid("table4/data.npz", meta)
+    if z is not None:
         for mode in MODES:
             res[mode] = {k: float(z[f"{mode}_{k}"]) for k in KEYS}
             traces[mode] = {k.split("__")[1]: z[k] for k in z if k.startswith(f"{mode}__")}
@@ -122,13 +158,15 @@ def _table4(run: _Run, progress: bool) -> dict:
         traces[mode] = {k: v[:, 0] for k, v in r.traces.items()}
         arrays.update({f"{mode}_{k}": np.array(v) for k, v in res[mode].items()})
         arrays.update({f"{mode}__{k}": v for k, v in traces[mode].items()})
-    run.save_npz("table4/data.npz", **arrays)
+    run.save_npz("table4/data.npz", meta, **arrays)
     return {"metrics": res, "traces": traces, "overrides": overrides}
 
 
 def _pareto(run: _Run, quick: bool, progress: bool) -> dict:
-    if run.has("pareto/data.npz"):
-        return run.load_npz("pareto/data.npz")
+    meta = {"stage": "pareto", "quick": quick}
+    data = run.load_valid("pareto/data.npz", meta)
+    if data is not None:
+        return data
     n_star = np.linspace(0.3e-6, 3.0e-6, 5 if quick else 25)
     k_f = np.logspace(math.log10(0.05), math.log10(5.0), 3 if quick else 12)
     ns, kf = (a.ravel() for a in np.meshgrid(n_star, k_f, indexing="ij"))
@@ -136,7 +174,7 @@ def _pareto(run: _Run, quick: bool, progress: bool) -> dict:
     pol = Mode3(cfg, n_star=ns, k_f=kf)
     r = rollout(pol, cfg, [trial_seeds(7, 1)[0]] * len(ns), progress=progress, desc="pareto")
     data = {"n_star": ns, "k_f": kf, **{k: r.metrics[k] for k in KEYS}}
-    run.save_npz("pareto/data.npz", **data)
+    run.save_npz("pareto/data.npz", meta, **data)
     return data
 
 
@@ -257,7 +295,7 @@ def _figures(run: _Run, t4: dict, mc: dict, pareto: dict, shear: dict, front: np
     return made
 
 
-def _learned_stage(run: _Run, quick: bool, progress: bool) -> str:
+def _learned_stage(run: _Run, quick: bool, progress: bool, trials: int | None = None) -> str:
     """The shipped learned recipes against the paper's controllers on the evaluation suite (``magnav
     benchmark``: held-out tasks included); '' if none is shipped, a note if SB3 is missing."""
     from .benchmark import benchmark, shipped_recipes, summary_table
@@ -274,7 +312,7 @@ def _learned_stage(run: _Run, quick: bool, progress: bool) -> str:
             import shutil
 
             shutil.rmtree(folder)
-        benchmark(quick=quick, out=folder, progress=progress, quiet=True)
+        benchmark(quick=quick, trials=trials if quick else None, out=folder, progress=progress, quiet=True)
     return summary_table(json.loads((folder / "report.json").read_text()))
 
 
@@ -292,8 +330,18 @@ def reproduce(out: str | None = None, quick: bool = False, resume: bool = False,
         if path is None or not path.is_dir():
             raise FileNotFoundError(f"--resume: no results folder {out or 'results/reproduce-*'} to resume; "
                                     "run without --resume first")
-        meta = json.loads((path / "settings.json").read_text())
-        quick, trials = meta["quick"], meta["trials"]
+        try:
+            meta = json.loads((path / "settings.json").read_text())
+            was_quick, was_trials = bool(meta["quick"]), int(meta["trials"])
+        except (OSError, ValueError, KeyError):
+            raise FileNotFoundError(f"--resume: {path} has no readable settings.json: it is not a reproduce "
+                                    "folder, or it was cut off before its first file; run again without --resume")
+        if trials is not None and trials != was_trials:
+            raise UserInputError(f"--resume: {path} was started with --trials {was_trials}, not {trials}: resume "
+                             "without --trials, or start a new run with --out")
+        if quick and not was_quick:
+            raise UserInputError(f"--resume: {path} is a full run; resume it without --quick")
+        quick, trials = was_quick, was_trials
     else:
         stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
         path = Path(out) if out else Path("results") / f"reproduce-{stamp}{'-quick' if quick else ''}"
@@ -353,7 +401,7 @@ def reproduce(out: str | None = None, quick: bool = False, resume: bool = False,
            f"NMax = {pareto['NMax'][best] * 1e6:.3f} uN.",
            "The paper: the Pareto set concentrates at the lowest N*, and along it a stronger inner loop lowers "
            "Er at a modest NMax increase.", ""]
-    learned = _learned_stage(run, quick, progress)
+    learned = _learned_stage(run, quick, progress, trials)
     if learned:
         md += ["## The shipped learned controllers against the paper's on the evaluation suite "
                "(`magnav benchmark`; details in benchmark/report.md)", "", learned, ""]

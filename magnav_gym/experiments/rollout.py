@@ -33,10 +33,28 @@ class Rollout:
     traces: dict[str, np.ndarray] = field(default_factory=dict)
 
 
+MAX_BATCH = 4096  # trials per vector env: larger campaigns run in batches of this size (bounded memory)
+
+
 def rollout(policy, config: EnvConfig | dict | str | None, seeds: list[int], *, record: bool = False,
             progress: bool = False, desc: str = "") -> Rollout:
-    """One episode per seed, all in one native vector env; the policy gets batched observations."""
+    """One episode per seed, in native vector envs of up to ``MAX_BATCH`` plants; the policy gets batched
+    observations. Per-trial results do not depend on how the seeds are batched (tested)."""
     cfg = make_config(config)
+    if len(seeds) > MAX_BATCH:
+        parts = [_rollout(policy, cfg, list(seeds[k:k + MAX_BATCH]), record, progress, desc)
+                 for k in range(0, len(seeds), MAX_BATCH)]
+        tr = {}
+        if record:
+            steps = max(p.traces["t"].shape[0] for p in parts)
+            pad = lambda a: np.concatenate([a, np.full((steps - a.shape[0],) + a.shape[1:], np.nan)])  # noqa: E731
+            tr = {k: np.concatenate([pad(p.traces[k]) for p in parts], axis=1) for k in parts[0].traces}
+        return Rollout({k: np.concatenate([p.metrics[k] for p in parts]) for k in KEYS}, list(seeds),
+                       [d for p in parts for d in p.perturbations], np.concatenate([p.terminated for p in parts]), tr)
+    return _rollout(policy, cfg, list(seeds), record, progress, desc)
+
+
+def _rollout(policy, cfg: EnvConfig, seeds: list[int], record: bool, progress: bool, desc: str) -> Rollout:
     n = len(seeds)
     venv = MagNavVectorEnv(n, cfg)
     opts = policy.reset_options() if hasattr(policy, "reset_options") else None

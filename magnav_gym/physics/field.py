@@ -19,6 +19,8 @@ import math
 import numba as nb
 import numpy as np
 
+from ..params import UserInputError
+
 _INV4PI = 1.0 / (4.0 * math.pi)
 
 
@@ -154,7 +156,7 @@ def field_H(points, magnet_position, theta: float, sides, magnetization: float) 
     pts = np.ascontiguousarray(np.asarray(points, dtype=np.float64))
     shape = pts.shape
     if shape[-1] != 3:
-        raise ValueError(f"points must have shape (..., 3), got {shape}")
+        raise UserInputError(f"points must have shape (..., 3), got {shape}")
     flat = pts.reshape(-1, 3)
     out = np.empty_like(flat)
     xm, ym, zm = (float(v) for v in magnet_position)

@@ -26,18 +26,31 @@ import math
 from collections.abc import Sequence
 
 import numba as nb
-
-_FM = {'nsz', 'arcp', 'contract', 'afn', 'reassoc'}
 import numpy as np
 
-from ..params import PlantParams
+from ..params import PlantParams, UserInputError
 from . import contact as _c
 from .contact import kelvin_voigt_step, mo_tangential_step, normal_constraint
 from .drive import dc_motor_advance, dc_motor_coefficients, lag_step, position_controller
+from .forces import (
+    DRAG_LINEAR,
+    DRAG_SCHILLER_NAUMANN,
+    NO_CELL,
+    ForceTable,
+    cell_value,
+    drag_coefficient,
+    far_field,
+    force_table,
+    half_grad_h2_xz,
+    in_cell,
+    table_cell,
+    table_coords,
+    table_in_range,
+    wall_factor,
+)
 from .reference import N_REF_COMPONENTS, REFERENCE_FIELDS, SHAPE0, empty_rows, shapes_at  # noqa: F401
-from .forces import (DRAG_LINEAR, DRAG_SCHILLER_NAUMANN, NO_CELL, ForceTable, cell_value, drag_coefficient,
-                     far_field, force_table, half_grad_h2_xz, in_cell, table_cell, table_coords,
-                     table_in_range, wall_factor)
+
+_FM = {'nsz', 'arcp', 'contract', 'afn', 'reassoc'}  # numba fastmath flags of the plant kernels
 
 STATE_FIELDS = ("x", "x_dot", "z", "z_dot", "phi", "phi_dot", "x_m", "x_m_dot", "i_x", "theta_m",
                 "theta_m_dot", "i_theta", "regime", "t")
@@ -122,10 +135,10 @@ def check_shared(plist: Sequence[PlantParams]) -> None:
         if p.magnet.side_x != p0.magnet.side_x or p.magnet.side_y != p0.magnet.side_y or \
                 p.magnet.side_z != p0.magnet.side_z or p.magnet.depth != p0.magnet.depth or \
                 p.magnet.y_offset != p0.magnet.y_offset or p.numerics != p0.numerics:
-            raise ValueError(f"plant {k} of the batch has another magnet geometry or numerics than plant 0; "
+            raise UserInputError(f"plant {k} of the batch has another magnet geometry or numerics than plant 0; "
                              "a batch shares one force table: randomise only non-geometric parameters")
         if p.substeps != p0.substeps or p.substep != p0.substep:
-            raise ValueError(f"plant {k} of the batch has another camera rate or substep than plant 0")
+            raise UserInputError(f"plant {k} of the batch has another camera rate or substep than plant 0")
 
 
 def initial_state(params: PlantParams, n: int = 1, x0: float = 0.0, x_m0: float = 0.0,
@@ -400,16 +413,16 @@ def plant_step(state, command, params: PlantParams | Sequence[PlantParams] | np.
     st = np.array(state, dtype=np.float64, ndmin=2, order="C", copy=True)
     n = st.shape[0]
     if st.shape[1] != len(STATE_FIELDS):
-        raise ValueError(f"state must have {len(STATE_FIELDS)} columns {STATE_FIELDS}, got {st.shape}")
+        raise UserInputError(f"state must have {len(STATE_FIELDS)} columns {STATE_FIELDS}, got {st.shape}")
     cmd = np.array(command, dtype=np.float64, ndmin=2, order="C", copy=True)
     if cmd.shape[0] == 1 and n > 1:
         cmd = np.repeat(cmd, n, axis=0)
     if cmd.shape != (n, 2) or not np.all(np.isfinite(cmd)):
-        raise ValueError(f"command must be finite with shape ({n}, 2) = (x_m_ref [m], theta_ref [rad]), "
+        raise UserInputError(f"command must be finite with shape ({n}, 2) = (x_m_ref [m], theta_ref [rad]), "
                          f"got {np.asarray(command)!r}")
     if isinstance(params, np.ndarray):
         if plant_params is None:
-            raise ValueError("a packed parameter array needs plant_params= for geometry and clock")
+            raise UserInputError("a packed parameter array needs plant_params= for geometry and clock")
         packed, p0 = np.ascontiguousarray(params, dtype=np.float64), plant_params
         if packed.ndim == 1:
             packed = packed[None]
@@ -420,7 +433,7 @@ def plant_step(state, command, params: PlantParams | Sequence[PlantParams] | np.
     if packed.shape[0] == 1 and n > 1:
         packed = np.repeat(packed, n, axis=0)
     if packed.shape != (n, len(PARAM_FIELDS)):
-        raise ValueError(f"{packed.shape[0]} parameter sets for {n} states")
+        raise UserInputError(f"{packed.shape[0]} parameter sets for {n} states")
     ref = np.zeros((n, len(REFERENCE_FIELDS))) if reference is None else np.array(
         reference, dtype=np.float64, ndmin=2, order="C")
     if ref.shape[0] == 1 and n > 1:

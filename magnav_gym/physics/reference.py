@@ -33,6 +33,8 @@ import math
 import numba as nb
 import numpy as np
 
+from ..params import UserInputError
+
 N_REF_COMPONENTS = 4  # sine slots
 N_SHAPES = 8  # shape slots
 SHAPE_WIDTH = 5  # kind + 4 parameters
@@ -64,13 +66,13 @@ def as_row(values) -> np.ndarray:
     if v.size == SINE_ONLY_WIDTH:
         v = np.concatenate([v, np.zeros(len(REFERENCE_FIELDS) - v.size)])
     if v.size != len(REFERENCE_FIELDS):
-        raise ValueError(f"a reference row has {len(REFERENCE_FIELDS)} values (REFERENCE_FIELDS) or "
+        raise UserInputError(f"a reference row has {len(REFERENCE_FIELDS)} values (REFERENCE_FIELDS) or "
                          f"{SINE_ONLY_WIDTH} (offset and sines only), got {v.size}")
     if not np.all(np.isfinite(v)):
-        raise ValueError(f"reference row contains non-finite values: {v.tolist()}")
+        raise UserInputError(f"reference row contains non-finite values: {v.tolist()}")
     kinds = v[SHAPE0::SHAPE_WIDTH]
     if not np.all(np.isin(kinds, list(range(5)))):
-        raise ValueError(f"reference shape kinds must be 0 (none) or {SHAPE_KINDS}, got {kinds.tolist()}")
+        raise UserInputError(f"reference shape kinds must be 0 (none) or {SHAPE_KINDS}, got {kinds.tolist()}")
     return v
 
 
