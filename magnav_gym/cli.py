@@ -175,7 +175,7 @@ def main(argv: list[str] | None = None) -> int:
             from magnav_gym.fileio import output_dir
 
             if args.seconds is not None and not (math.isfinite(args.seconds) and 0 < args.seconds <= 3600):
-                ap.error(f"--seconds {args.seconds}: a duration in (0, 3600] s")
+                raise UserInputError(f"--seconds {args.seconds}: a duration in (0, 3600] s")
             out = output_dir(args.out, "run", args.overwrite, root="runs")
             run_episode(args.scenario, args.seed, args.seconds, str(out), args.config)
         elif args.cmd == "evaluate":
@@ -183,21 +183,21 @@ def main(argv: list[str] | None = None) -> int:
             from magnav_gym.fileio import output_dir
 
             if not 1 <= args.episodes <= MAX_EPISODES:
-                ap.error(f"--episodes {args.episodes}: an integer in 1..{MAX_EPISODES}")
+                raise UserInputError(f"--episodes {args.episodes}: an integer in 1..{MAX_EPISODES}")
             out = output_dir(args.out, f"eval-{Path(args.policy).stem}-{args.scenario}", args.overwrite)
             evaluate(args.policy, args.scenario, args.episodes, args.seed, str(out), args.config,
                      allow_pickle=args.allow_pickle, overwrite=True)
         elif args.cmd == "reproduce":
             from magnav_gym.experiments.reproduce import reproduce
 
-            if args.trials is not None and args.trials < 2:
-                ap.error(f"--trials {args.trials}: need at least 2 for the statistics")
+            if args.trials is not None and not 2 <= args.trials <= 100_000:
+                raise UserInputError(f"--trials {args.trials}: need 2..100000 (at least 2 for the statistics)")
             reproduce(args.out, quick=args.quick, resume=args.resume, trials=args.trials)
         elif args.cmd == "train":
             from magnav_agents.train import train
 
             if args.timesteps is not None and args.timesteps < 1:
-                ap.error(f"--timesteps {args.timesteps}: must be >= 1")
+                raise UserInputError(f"--timesteps {args.timesteps}: must be >= 1")
             kw = dict(timesteps=args.timesteps, config=args.config, env_config=args.env_config,
                       n_envs=args.n_envs, checkpoint_every=args.checkpoint_every, eval_every=args.eval_every,
                       threads=args.threads)
@@ -205,15 +205,15 @@ def main(argv: list[str] | None = None) -> int:
                 from magnav_agents.train import parse_seeds, train_seeds
 
                 if args.resume:
-                    ap.error("--seeds continues an interrupted multi-seed run by itself; drop --resume")
+                    raise UserInputError("--seeds continues an interrupted multi-seed run by itself; drop --resume")
                 train_seeds(args.algo, parse_seeds(args.seeds), out=args.out, **kw)
             else:
                 train(args.algo, seed=args.seed, out=args.out, resume=args.resume, **kw)
         elif args.cmd == "compare":
             from magnav_gym.experiments.compare import compare
 
-            if args.trials < 2:
-                ap.error(f"--trials {args.trials}: need at least 2 for the statistics")
+            if not 2 <= args.trials <= 100_000:
+                raise UserInputError(f"--trials {args.trials}: need 2..100000 (at least 2 for the statistics)")
             compare(tuple(p for p in args.policies.split(",") if p), args.trials, args.seed, args.out)
         elif args.cmd == "benchmark":
             from magnav_gym.experiments.benchmark import benchmark
@@ -224,10 +224,10 @@ def main(argv: list[str] | None = None) -> int:
                 for item in args.learned:
                     name, sep, path = item.partition("=")
                     if not sep or not name or not path:
-                        ap.error(f"--learned {item!r}: use NAME=PATH")
+                        raise UserInputError(f"--learned {item!r}: use NAME=PATH")
                     learned[name] = path
             if args.trials is not None and not 2 <= args.trials <= 100_000:
-                ap.error(f"--trials {args.trials}: need 2..100000")
+                raise UserInputError(f"--trials {args.trials}: need 2..100000")
             benchmark(learned, suite=args.suite, tasks=args.tasks.split(",") if args.tasks else None,
                       trials=args.trials, quick=args.quick, out=args.out, sweep=not args.no_sweep)
     except (UserInputError, FileNotFoundError, FileExistsError, PermissionError) as exc:

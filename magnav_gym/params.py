@@ -310,6 +310,9 @@ class SensorParams:
 
     def validate(self) -> None:
         _positive(self, "camera_rate")
+        if self.camera_rate < 1.0:
+            raise ParameterError(f"SensorParams.camera_rate = {self.camera_rate} Hz: must be in [1, 1000] Hz (the "
+                                 "camera is also the control rate; the paper's runs at 28-30 Hz)")
         _nonnegative(self, "position_noise", "rotation_noise", "encoder_resolution_x",
                      "encoder_resolution_theta")
         if self.camera_rate > 1000:
@@ -341,6 +344,18 @@ class NumericsParams:
 
     def validate(self) -> None:
         _positive(self, "max_substep", "table_dx_step", "table_dx_half_range", "table_theta_step")
+        if self.max_substep < 1e-6:
+            raise ParameterError(f"NumericsParams.max_substep = {self.max_substep} s: must be in [1e-6, 2e-3] s")
+        if self.table_dx_step < 1e-6 or self.table_theta_step < math.radians(0.01):
+            raise ParameterError(f"NumericsParams.table_dx_step = {self.table_dx_step} m / table_theta_step = "
+                                 f"{self.table_theta_step} rad: at least 1e-6 m and 1.7e-4 rad (0.01 deg)")
+        if self.table_dx_half_range > 0.5:
+            raise ParameterError(f"NumericsParams.table_dx_half_range = {self.table_dx_half_range} m: at most 0.5 m")
+        cells = (2 * self.table_dx_half_range / self.table_dx_step + 1) * (math.pi / self.table_theta_step + 1)
+        if cells > 2e7:
+            raise ParameterError(f"force table of {cells:.2g} cells (table_dx_step {self.table_dx_step} m, "
+                                 f"table_theta_step {self.table_theta_step} rad): at most 2e7 (~320 MB); use "
+                                 "coarser steps")
         _choice(self, "force_model", ("table", "exact"))
         if self.max_substep > 2e-3:
             raise ParameterError(
@@ -373,6 +388,10 @@ class PlantParams:
 
     def _check_consistency(self) -> None:
         _positive(self, "gravity")
+        if self.substeps > 20000:
+            raise ParameterError(f"{self.substeps} physics substeps per camera frame (camera_rate "
+                                 f"{self.sensor.camera_rate} Hz, max_substep {self.numerics.max_substep} s): at most "
+                                 "20000; raise max_substep or the camera rate")
         if self.mo.density <= self.fluid.density:
             raise ParameterError(
                 f"mo.density = {self.mo.density} kg/m^3 <= fluid.density = {self.fluid.density} kg/m^3: "

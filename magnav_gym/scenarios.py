@@ -413,8 +413,28 @@ class Perturbation:
                                  "must be normal|uniform")
         if not (math.isfinite(self.sigma) and self.sigma >= 0):
             raise ParameterError(f"perturbation {self.param}: sigma = {self.sigma} must be >= 0")
+        if not (math.isfinite(self.loc) and not math.isnan(self.minimum) and not math.isnan(self.maximum)
+                and self.minimum <= self.maximum):
+            raise ParameterError(f"perturbation {self.param}: loc = {self.loc}, minimum = {self.minimum}, maximum = "
+                                 f"{self.maximum}: need a finite loc and minimum <= maximum")
         if self.param not in VIRTUAL_PARAMS:
             base_value(base, self.param)
+        # every value the draw can give must make a valid plant: check the extremes now, not after thousands of
+        # steps (a normal draw is checked at +-6 sigma: beyond, one episode in 5e8)
+        k = 6.0 if self.distribution == "normal" else 1.0
+        v0 = 1.0 if self.param in VIRTUAL_PARAMS else base_value(base, self.param)
+        centre, half = {"scale": (v0, v0 * self.sigma), "offset": (v0, self.sigma),
+                        "absolute": (self.loc, self.sigma)}[self.mode]
+        integer = self.param not in VIRTUAL_PARAMS and is_integer_param(base, self.param)
+        for v in (centre - k * abs(half), centre + k * abs(half)):
+            v = min(max(v, self.minimum), self.maximum)
+            if integer:
+                v = int(min(max(math.floor(v + 0.5), math.ceil(self.minimum)), math.floor(self.maximum)))
+            try:
+                apply_perturbation(base, {self.param: v})
+            except ParameterError as exc:
+                raise ParameterError(f"perturbation {self.param} can draw {v:g}, which is not a valid plant "
+                                     f"({exc}); narrow it with minimum / maximum") from None
 
     def draw(self, base: PlantParams, rng: np.random.Generator) -> float:
         xi = rng.standard_normal() if self.distribution == "normal" else rng.uniform(-1.0, 1.0)

@@ -15,9 +15,10 @@ def _single_envs(n, seed, **kw):
     return envs, np.stack(obs)
 
 
-@pytest.mark.parametrize("overrides", [None, {"scenario.horizon": 0.5}])
-def test_vector_equals_single_envs_across_autoreset(overrides):
-    n = 5
+@pytest.mark.parametrize("n, overrides", [(5, None), (5, {"scenario.horizon": 0.5}),
+                                          (P.PARALLEL_THRESHOLD + 6, {"scenario.horizon": 0.5})])
+def test_vector_equals_single_envs_across_autoreset(n, overrides):
+    """Also for a batch above PARALLEL_THRESHOLD: the threaded plant and post-processing path."""
     venv = gym.make_vec("MagNav-v0", num_envs=n, vectorization_mode="vector_entry_point",
                         overrides=overrides)
     vo, _ = venv.reset(seed=100)

@@ -89,7 +89,7 @@ def apply_actions(actions, command: np.ndarray, p: ActionParams, limits: np.ndar
 
 def raise_bad_action(raw: np.ndarray, bad: int):
     i, j = divmod(bad, 2)
-    raise UserInputError(f"action contains a non-finite value {raw[i, j]!r} at index {(i, j)}: "
+    raise UserInputError(f"action contains a non-finite value {float(raw[i, j])!r} at index {(i, j)}: "
                      "actions must be finite numbers in [-1, 1] (a diverged policy?)")
 
 

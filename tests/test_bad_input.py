@@ -1,0 +1,133 @@
+"""Bad input, by class: each gets a one-line error that names the parameter (with its unit and range where it
+has them) and the fix, and nothing is written. Through the command line (exit code 2, one stderr line) and
+through the API."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from magnav_gym.cli import main
+from magnav_gym.config import ConfigError, make_config
+from magnav_gym.envs.magnav_env import MagNavEnv
+from magnav_gym.envs.vector_env import MagNavVectorEnv
+from magnav_gym.params import UserInputError
+
+BAD_YAML = {
+    "plant_not_mapping": ("plant: 5\n", "plant: expected a mapping"),
+    "typo": ("scenario:\n  horizn: 3.0\n", "Did you mean 'horizon'"),
+    "camera_rate": ("plant:\n  sensor:\n    camera_rate: 1.0e-6\n", "camera_rate = 1e-06 Hz: must be in [1, 1000]"),
+    "substep": ("plant:\n  numerics:\n    max_substep: 1.0e-9\n", "max_substep = 1e-09 s: must be in"),
+    "table_step": ("plant:\n  numerics:\n    table_dx_step: 1.0e-9\n", "table_dx_step"),
+    "nan_amplitude": ("scenario:\n  amplitude: .nan\n", "amplitude"),
+    "inf_horizon": ("scenario:\n  horizon: .inf\n", "horizon"),
+    "latency": ("plant:\n  sensor:\n    latency_frames: 1000\n", "latency_frames = 1000 frames: must be an integer in 0..300"),
+    "perturbation_support": ("randomization:\n  perturbations:\n    - {param: contact.dynamic_friction, sigma: 0.5}\n",
+                             "can draw 0.6, which is not a valid plant"),
+    "unknown_param": ("randomization:\n  perturbations:\n    - {param: contact.friction}\n", "does not exist"),
+    "family": ("scenario:\n  kind: family\n  families: [zigzag]\n", "unknown family 'zigzag'"),
+    "millimetres": ("scenario:\n  amplitude: 18\n", "did you pass millimetres"),
+}
+
+
+def _cli(capsys, argv):
+    rc = main(argv)
+    err = capsys.readouterr().err.strip().splitlines()
+    return rc, err
+
+
+@pytest.mark.parametrize("case", sorted(BAD_YAML))
+def test_bad_config_files_give_one_line_errors_and_write_nothing(case, tmp_path, capsys, monkeypatch):
+    text, match = BAD_YAML[case]
+    cfg = tmp_path / "bad.yaml"
+    cfg.write_text(text)
+    monkeypatch.chdir(tmp_path)
+    rc, err = _cli(capsys, ["evaluate", "--policy", "mode3", "--episodes", "2", "--config", str(cfg)])
+    assert rc == 2 and len(err) == 1 and err[0].startswith("magnav: error:"), err
+    assert match in err[0], err[0]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.yaml"]  # no results folder
+
+
+@pytest.mark.parametrize("argv, match", [
+    (["run", "--seconds", "1e9"], "--seconds 1000000000.0: a duration in (0, 3600] s"),
+    (["evaluate", "--policy", "mode3", "--episodes", "100000000"], "--episodes 100000000: an integer in 1..100000"),
+    (["evaluate", "--policy", "nosuch"], "unknown policy 'nosuch'"),
+    (["evaluate", "--policy", "mode3", "--config", "missing.yaml"], "not found"),
+    (["train", "--algo", "ppo", "--checkpoint-every", "0", "--timesteps", "100"], "--checkpoint-every = 0"),
+    (["train", "--algo", "ppo", "--n-envs", "0", "--timesteps", "100"], "--n-envs = 0: an integer in 1..4096"),
+    (["train", "--algo", "ppo", "--seeds", "3-1"], "--seeds '3-1'"),
+    (["train", "--algo", "ppo", "--config", "nosuch.yaml"], "not found"),
+    (["benchmark", "--trials", "1"], "--trials 1: need 2..100000"),
+    (["benchmark", "--tasks", "nosuch", "--trials", "2"], "unknown task 'nosuch'"),
+    (["benchmark", "--learned", "ppo"], "--learned 'ppo': use NAME=PATH"),
+    (["reproduce", "--trials", "1"], "--trials 1: need 2..100000"),
+    (["compare", "--policies", "mode1,nosuch", "--trials", "2"], "unknown policy 'nosuch'"),
+])
+def test_bad_arguments_give_one_line_errors_and_write_nothing(argv, match, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    rc, err = _cli(capsys, argv)
+    assert rc == 2 and len(err) == 1 and err[0].startswith("magnav: error:"), err
+    assert match in err[0], err[0]
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_out_folders_are_never_overwritten_or_misused(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "a-file").write_text("x")
+    rc, err = _cli(capsys, ["evaluate", "--policy", "mode1", "--episodes", "2", "--out", "a-file"])
+    assert rc == 2 and "a file of that name is in the way" in err[0]
+    (tmp_path / "done").mkdir()
+    (tmp_path / "done" / "run.yaml").write_text("keep: me\n")
+    rc, err = _cli(capsys, ["evaluate", "--policy", "mode1", "--episodes", "2", "--out", "done"])
+    assert rc == 2 and "--overwrite" in err[0]
+    assert (tmp_path / "done" / "run.yaml").read_text() == "keep: me\n"
+
+
+@pytest.mark.parametrize("options, match", [
+    ({"x0": math.nan}, "reset option 'x0' = nan m: must be a finite number in"),
+    ({"theta0": 10.0}, "reset option 'theta0' = 10.0 rad"),
+    ({"x_m0": math.inf}, "reset option 'x_m0'"),
+    ({"perturbation": {"fluid.drag_coefficient": math.nan}}, "finite numbers"),
+    ({"perturbation": {"contact.dynamic_friction": 0.9}}, "exceeds static_friction"),
+    ({"reference": [0.0, math.nan] + [0.0] * 11}, "non-finite"),
+    ({"reference": [0.0] * 7}, "reference row has"),
+    ({"speed": 1}, "unknown reset option"),
+])
+def test_bad_reset_options_are_refused_and_leave_the_env_needing_a_reset(options, match):
+    env = MagNavEnv()
+    env.reset(seed=0)
+    env.step(np.zeros(2, np.float32))
+    with pytest.raises(UserInputError, match=match):
+        env.reset(options=options)
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(np.zeros(2, np.float32))  # the old episode does not step on
+    env.reset(seed=1)
+    env.step(np.zeros(2, np.float32))
+
+
+def test_bad_actions_are_refused_by_shape_and_value():
+    venv = MagNavVectorEnv(4)
+    with pytest.raises(RuntimeError, match="reset"):
+        venv.step(np.zeros((4, 2)))  # before any reset
+    venv.reset(seed=0)
+    with pytest.raises(UserInputError, match=r"shape \(2, 4\), expected \(4, 2\)"):
+        venv.step(np.zeros((2, 4)))
+    a = np.zeros((4, 2))
+    a[2, 1] = np.nan
+    with pytest.raises(UserInputError, match=r"non-finite value nan at index \(2, 1\)"):
+        venv.step(a)
+    env = MagNavEnv()
+    env.reset(seed=0)
+    with pytest.raises(UserInputError, match="expected"):
+        env.step(np.zeros(3))
+
+
+def test_configs_and_overrides_from_python_are_checked_the_same_way():
+    with pytest.raises(ConfigError, match="Did you mean 'normal_weight'"):
+        make_config(overrides={"reward.normal_weigth": 1.0})
+    with pytest.raises(ConfigError, match="lost_weight = -1"):
+        make_config(overrides={"reward.lost_weight": -1.0})
+    with pytest.raises(UserInputError, match="num_envs = 0"):
+        MagNavVectorEnv(0)
