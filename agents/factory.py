@@ -137,6 +137,9 @@ def vecnormalize_path(model_path: Path, suffix: str = ".json") -> Path | None:
     beside = model_path.with_name("vecnormalize" + suffix)
     if beside.is_file():
         return beside
+    zoo = model_path.parent / model_path.stem / ("vecnormalize" + suffix)  # rl_zoo3: <run>/<env id>/
+    if zoo.is_file():
+        return zoo
     m = re.fullmatch(r"(.*)_(\d+)_steps", model_path.stem)
     if m:
         ck = model_path.with_name(f"{m.group(1)}_vecnormalize_{m.group(2)}_steps{suffix}")

@@ -37,7 +37,8 @@ from .factory import VECNORM_FILE, NormalizedPolicy, make_vec_env, save_normaliz
 
 CONFIG_DIR = config_root() / "agents"  # the shipped rl_zoo3-format hyperparameter files
 _INFO_SCALARS = tuple(f"reward/{t}" for t in TERMS) + ("cost",)
-ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "normalize")
+ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "env_kwargs")
+ENV_KWARGS = ("config", "overrides", "profile", "scenario")  # the env_kwargs magnav train understands
 OWN_KEYS = ("lagrangian",)  # read by magnav train only (rl_zoo3 does not know them)
 
 
@@ -68,6 +69,9 @@ def load_hyperparams(algo: str, path: str | Path | None = None, env_id: str = EN
                               f"{', '.join(sorted(valid))}")
     if isinstance(hp.get("policy_kwargs"), str):
         raise ConfigError(f"{p}: policy_kwargs must be a YAML mapping, not a string (nothing is eval'ed)")
+    ek = hp.get("env_kwargs")
+    if ek is not None and (not isinstance(ek, dict) or set(ek) - set(ENV_KWARGS)):
+        raise ConfigError(f"{p}: env_kwargs must be a mapping with keys among {ENV_KWARGS}, got {ek!r}")
     return hp
 
 
@@ -290,7 +294,13 @@ def train(algo: str, *, timesteps: int | None = None, seed: int = 0, out: str | 
     _check_args(timesteps, n_envs, checkpoint_every, eval_every, eval_episodes, threads)
     torch.set_num_threads(int(threads))  # small MLPs: one thread is faster than two here (benchmarked)
     hp = load_hyperparams(algo, config)
-    env_cfg = make_config(env_config, overrides=env_overrides)
+    env_kwargs = hp.pop("env_kwargs", None) or {}
+    if env_config is None:  # the recipe's own env (the one rl_zoo3 trains in too, through env_kwargs)
+        env_config = env_kwargs.get("config")
+        env_overrides = {**(env_kwargs.get("overrides") or {}), **(env_overrides or {})}
+    env_cfg = make_config(env_config, profile_name=env_kwargs.get("profile") if env_config is None else None,
+                          scenario_name=env_kwargs.get("scenario") if env_config is None else None,
+                          overrides=env_overrides or None)
     n_envs = int(n_envs or hp.pop("n_envs", 1))
     hp.pop("n_envs", None)
     total = int(timesteps or hp.pop("n_timesteps", 100_000))

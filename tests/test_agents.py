@@ -98,15 +98,39 @@ def test_shipped_hyperparameter_files_are_valid():
         assert hp["policy"] == "MlpPolicy" and hp["n_timesteps"] > 0
 
 
-def test_rl_zoo3_entry_point_trains_magnav(tmp_path, confs):
+def test_rl_zoo3_train_enjoy_optimize_and_evaluate(tmp_path):
+    """rl_zoo3 reads configs/agents-style files with env_kwargs (the recipe's env), trains, enjoys, runs a
+    two-trial --optimize that writes its report, and `magnav evaluate` takes the zoo run in its own env,
+    refusing the pickled statistics until they are converted."""
     pytest.importorskip("rl_zoo3")
-    res = subprocess.run(
-        [sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", "MagNav-v0", "--gym-packages",
-         "magnav_gym", "--conf-file", str(confs / "ppo.yaml"), "-n", "128", "--seed", "0", "-f",
-         str(tmp_path / "logs"), "--env-kwargs", "overrides:{'scenario.horizon':1.0}"],
-        capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    conf = tmp_path / "ppo.yaml"
+    conf.write_text(PPO_YAML.replace("MagNav-v0:\n", "MagNav-v0:\n  env_kwargs:\n    config: "
+                                     "configs/env/train_general.yaml\n"))
+    zoo = [sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", "MagNav-v0", "--gym-packages",
+           "magnav_gym", "--conf-file", str(conf), "-n", "256", "--seed", "0"]
+    res = subprocess.run(zoo + ["-f", str(tmp_path / "logs")], capture_output=True, text=True, timeout=600,
+                         cwd=tmp_path)
     assert res.returncode == 0, res.stderr[-3000:]
-    assert list((tmp_path / "logs" / "ppo").glob("MagNav-v0_*/MagNav-v0.zip"))
+    run = tmp_path / "logs" / "ppo" / "MagNav-v0_1"
+    assert (run / "MagNav-v0.zip").is_file()
+    res = subprocess.run([sys.executable, "-m", "rl_zoo3.enjoy", "--algo", "ppo", "--env", "MagNav-v0",
+                          "--gym-packages", "magnav_gym", "-f", str(tmp_path / "logs"), "-n", "50", "--no-render"],
+                         capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    assert res.returncode == 0, res.stderr[-3000:]
+    res = subprocess.run(zoo + ["-f", str(tmp_path / "opt"), "-optimize", "--n-trials", "2", "--n-jobs", "1",
+                                "--sampler", "random", "--pruner", "none", "--n-evaluations", "1", "--eval-episodes",
+                                "1", "--eval-env-kwargs", "config:'configs/env/train_general.yaml'"],
+                         capture_output=True, text=True, timeout=900, cwd=tmp_path)
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert list((tmp_path / "opt" / "ppo").glob("report_MagNav-v0_2-trials*.csv"))
+    from magnav_agents.factory import UnsafeFileError, convert_pickle
+    from magnav_gym.experiments.evaluate import evaluate
+
+    with pytest.raises(UnsafeFileError, match="pickle"):
+        evaluate(str(run / "MagNav-v0.zip"), episodes=2, progress=False, quiet=True)
+    convert_pickle(run / "MagNav-v0" / "vecnormalize.pkl")  # the user trusts their own run
+    r = evaluate(str(run / "MagNav-v0.zip"), episodes=2, progress=False, quiet=True)
+    assert r["summary"]["Er"]["n"] == 2
 
 
 def test_shipped_ppo_policy_evaluates_by_name(tmp_path):

@@ -2,6 +2,8 @@
 # hyperparameters plus a Lagrange multiplier on the episode safety cost. `lagrangian` is read by
 # `magnav train` only (rl_zoo3 does not know it); the rest is rl_zoo3's format.
 MagNav-v0:
+  env_kwargs:
+    config: configs/env/train_lowload.yaml
   n_envs: 32
   n_timesteps: !!float 4.0e6
   policy: MlpPolicy

@@ -183,8 +183,33 @@ def learned_interface(model_path: Path) -> EnvConfig:
         rec = yaml.safe_load((folder / "run.yaml").read_text()) or {}
         if isinstance(rec.get("config"), dict):
             return make_config(rec["config"])
+    zoo = folder / Path(model_path).stem / "config.yml"  # an rl_zoo3 run: its hyperparameters' env_kwargs
+    if zoo.is_file():
+        kw = _zoo_hyperparams(zoo).get("env_kwargs") or {}
+        return make_config(kw.get("config"), profile_name=kw.get("profile"), scenario_name=kw.get("scenario"),
+                           overrides=kw.get("overrides"))
     raise FileNotFoundError(f"{folder}: no env.yaml or run.yaml beside {Path(model_path).name}: the env the "
-                            "policy was trained in is unknown")
+                            "policy was trained in is unknown; pass it with --config")
+
+
+def _zoo_hyperparams(path: Path) -> dict:
+    """rl_zoo3's ``config.yml`` (an OrderedDict dumped with a Python tag), read safely: that one tag is mapped
+    to a plain dict, anything else that would construct Python objects is refused."""
+    import yaml
+
+    class _Loader(yaml.SafeLoader):
+        pass
+
+    def ordered(loader, node):
+        pairs = loader.construct_sequence(node.value[0], deep=True) if node.value else []
+        return {k: v for k, v in pairs}
+
+    _Loader.add_constructor("tag:yaml.org,2002:python/object/apply:collections.OrderedDict", ordered)
+    try:
+        data = yaml.load(path.read_text(), Loader=_Loader)  # noqa: S506 - a SafeLoader subclass
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: not a readable rl_zoo3 config ({exc})") from None
+    return data if isinstance(data, dict) else {}
 
 
 def recipe_seeds(name: str, spec: str | Path) -> list[Controller]:
