@@ -4,7 +4,11 @@
 ``magnav_gym.physics.plant_step``, ``magnav_gym.physics.field_H``, ``magnav_gym.physics.magnetic_force``.
 """
 
-from .registration import ENV_ID, register_envs
+from ._kernel_cache import invalidate_stale_cache
+
+invalidate_stale_cache()  # before any compiled kernel is loaded from numba's cache
+
+from .registration import ENV_ID, register_envs  # noqa: E402
 
 __version__ = "0.2.0"
 

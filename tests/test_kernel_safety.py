@@ -87,3 +87,27 @@ def test_kernels_stay_in_bounds_under_numba_boundscheck(tmp_path):
                          text=True, timeout=1800)
     assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-4000:]
     assert "total" in res.stdout
+
+
+def test_a_changed_kernel_source_invalidates_the_whole_numba_cache(tmp_path):
+    """numba's cache checks only the file of the function it loads; a cached caller in another file would
+    keep an edited callee's old code. magnav_gym clears the package's cache when any kernel source changes."""
+    from magnav_gym._kernel_cache import invalidate_stale_cache
+
+    (tmp_path / "sub").mkdir()
+    kernel = tmp_path / "sub" / "kern.py"
+    kernel.write_text("@nb.njit(cache=True)\ndef f(x):\n    return x\n")
+    (tmp_path / "plain.py").write_text("x = 1\n")
+    cache = tmp_path / "sub" / "__pycache__"
+    cache.mkdir()
+    caller = tmp_path / "__pycache__"
+    caller.mkdir()
+    (caller / "core._step-1.py311.nbi").write_bytes(b"old")
+    assert invalidate_stale_cache(tmp_path)  # no stamp yet: whatever is cached is of unknown sources
+    assert not (caller / "core._step-1.py311.nbi").exists()
+    (caller / "core._step-1.py311.nbi").write_bytes(b"new")
+    assert not invalidate_stale_cache(tmp_path)  # sources unchanged: the cache is kept
+    (tmp_path / "plain.py").write_text("x = 2\n")
+    assert not invalidate_stale_cache(tmp_path)  # a file without kernels does not count
+    kernel.write_text("@nb.njit(cache=True)\ndef f(x):\n    return 2 * x\n")
+    assert invalidate_stale_cache(tmp_path) and not (caller / "core._step-1.py311.nbi").exists()

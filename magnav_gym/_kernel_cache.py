@@ -1,0 +1,47 @@
+"""Keep numba's on-disk cache of the compiled kernels consistent with the sources.
+
+numba's ``cache=True`` checks only the source file of the function it loads. A cached kernel that calls a
+kernel from another file (``envs.core._step_serial`` calls ``physics.plant._advance_one``) keeps the old
+callee after that file changes: an edited plant would silently run its previous version in the single
+env while the threaded path ran the new one. So, before any kernel is loaded, this compares a hash of
+every kernel source with the one stored beside the cache and, when they differ, deletes the package's
+cache files (numba then recompiles, ~20 s once)."""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+_ROOT = Path(__file__).resolve().parent
+STAMP = "magnav_kernels.sha1"  # in <root>/__pycache__/
+
+
+def sources_hash(root: Path = _ROOT) -> str:
+    """sha1 over every source file of ``root`` that defines a numba kernel (names and contents)."""
+    h = hashlib.sha1()
+    for p in sorted(root.rglob("*.py")):
+        text = p.read_bytes()
+        if p.name != "_kernel_cache.py" and b"njit(" in text:
+            h.update(str(p.relative_to(root)).encode())
+            h.update(text)
+    return h.hexdigest()
+
+
+def invalidate_stale_cache(root: Path = _ROOT) -> bool:
+    """Delete the numba cache files under ``root`` if any kernel source changed since they were written.
+    Returns True if files were deleted. Best effort: a read-only install is left as it is."""
+    want = sources_hash(root)
+    stamp = root / "__pycache__" / STAMP
+    try:
+        if stamp.is_file() and stamp.read_text().strip() == want:
+            return False
+        stale = [f for d in root.rglob("__pycache__") for f in d.iterdir() if f.suffix in (".nbi", ".nbc")]
+        for f in stale:
+            f.unlink(missing_ok=True)
+        stamp.parent.mkdir(exist_ok=True)
+        tmp = stamp.with_suffix(".tmp")
+        tmp.write_text(want + "\n")
+        tmp.replace(stamp)
+        return bool(stale)
+    except OSError:
+        return False
