@@ -426,10 +426,13 @@ class Perturbation:
         centre, half = {"scale": (v0, v0 * self.sigma), "offset": (v0, self.sigma),
                         "absolute": (self.loc, self.sigma)}[self.mode]
         integer = self.param not in VIRTUAL_PARAMS and is_integer_param(base, self.param)
+        if integer and not (math.isfinite(self.maximum) and math.isfinite(self.minimum)):
+            raise ParameterError(f"perturbation {self.param} draws an integer: give it a finite minimum and maximum "
+                                 f"(e.g. minimum: 0, maximum <= {MAX_LATENCY_FRAMES} for sensor.latency_frames)")
         for v in (centre - k * abs(half), centre + k * abs(half)):
             v = min(max(v, self.minimum), self.maximum)
             if integer:
-                v = int(min(max(math.floor(v + 0.5), math.ceil(self.minimum)), math.floor(self.maximum)))
+                v = self._round(v)
             try:
                 apply_perturbation(base, {self.param: v})
             except ParameterError as exc:
@@ -447,8 +450,14 @@ class Perturbation:
             v = self.loc + self.sigma * xi
         v = min(max(v, self.minimum), self.maximum)
         if self.param not in VIRTUAL_PARAMS and is_integer_param(base, self.param):
-            return int(min(max(math.floor(v + 0.5), math.ceil(self.minimum)), math.floor(self.maximum)))
+            return self._round(v)
         return v
+
+    def _round(self, v: float) -> int:
+        # nearest integer inside [minimum, maximum]; the default minimum (1e-12, a positivity guard for real
+        # parameters) must not forbid 0, hence the tolerance
+        lo, hi = math.ceil(self.minimum - 1e-9), math.floor(self.maximum + 1e-9)
+        return int(min(max(math.floor(v + 0.5), lo), hi))
 
 
 def _leaf(base: PlantParams, dotted: str):

@@ -155,9 +155,12 @@ def test_evaluate_cli_writes_results(tmp_path, capsys):
     for name in ("trials.csv", "summary.md", "summary.json", "run.yaml"):
         assert (out / name).is_file()
     assert "mode2: Er" in capsys.readouterr().out
-    assert main(["evaluate", "--policy", "nope", "--episodes", "3", "--out", str(out)]) == 2
-    with pytest.raises(SystemExit):
-        main(["evaluate", "--policy", "mode1", "--episodes", "0"])
+    assert main(["evaluate", "--policy", "mode2", "--episodes", "3", "--out", str(out)]) == 2
+    assert "--overwrite" in capsys.readouterr().err  # earlier results are not replaced unless asked
+    assert main(["evaluate", "--policy", "nope", "--episodes", "3", "--out", str(tmp_path / "ev2")]) == 2
+    assert "nope" in capsys.readouterr().err
+    assert main(["evaluate", "--policy", "mode1", "--episodes", "0", "--out", str(tmp_path / "ev3")]) == 2
+    assert "--episodes 0" in capsys.readouterr().err
 
 
 def test_sb3_zip_policy_through_the_evaluator(tmp_path):
