@@ -256,6 +256,9 @@ class DriveParams:
     kd_theta: float = _p(0.0, "V s/rad", "reconstructed")
     x_min: float = _p(-0.06, "m", "reconstructed: simulation travel (paper bench: +-18 mm)")
     x_max: float = _p(0.06, "m", "reconstructed")
+    setpoint_bandwidth: float = _p(math.inf, "Hz", "reconstructed: the rig's drives are not described; a first-"
+                                   "order low-pass of the setpoints before the position controllers models a "
+                                   "drive (or its motion controller) slower than its motor; inf = none")
     couple_c: float = _p(0.3, "-", "paper T1 'electromechanical coupling' read as a per-step lag gain (C18)")
     couple_period: float = _p(0.01, "s", "paper T1 step the lag gain couple_c refers to")
 
@@ -274,6 +277,10 @@ class DriveParams:
             raise ParameterError("DriveParams.efficiency_*: must be <= 1 (a fraction, not a percentage)")
         if not 0 < self.couple_c < 1:
             raise ParameterError(f"DriveParams.couple_c = {self.couple_c}: must be in (0, 1)")
+        if not (isinstance(self.setpoint_bandwidth, (int, float)) and self.setpoint_bandwidth > 0
+                and not math.isnan(self.setpoint_bandwidth)):
+            raise ParameterError(f"DriveParams.setpoint_bandwidth = {self.setpoint_bandwidth!r} Hz: must be > 0 "
+                                 "(inf: no filter)")
         if not self.x_min < self.x_max:
             raise ParameterError(f"DriveParams.x_min = {self.x_min} must be < x_max = {self.x_max}")
 
@@ -302,6 +309,8 @@ class SensorParams:
     rotation_noise: float = _p(0.02, "rad", "reconstructed: surface markers")
     latency_frames: int = _p(0, "frames", "reconstructed: the paper mentions a 'small latency'; the camera "
                              "sample the controller sees is this many frames old (0..300)")
+    processing_delay: float = _p(0.0, "s", "reconstructed: time from a camera frame to its command reaching the "
+                                 "drives (image processing, computation), beyond latency_frames; in [0, 1 frame)")
     encoder_resolution_x: float = _p(0.0, "m", "paper: optical encoders; 0 = exact")
     encoder_resolution_theta: float = _p(0.0, "rad", "paper: optical encoders; 0 = exact")
 
@@ -314,7 +323,7 @@ class SensorParams:
             raise ParameterError(f"SensorParams.camera_rate = {self.camera_rate} Hz: must be in [1, 1000] Hz (the "
                                  "camera is also the control rate; the paper's runs at 28-30 Hz)")
         _nonnegative(self, "position_noise", "rotation_noise", "encoder_resolution_x",
-                     "encoder_resolution_theta")
+                     "encoder_resolution_theta", "processing_delay")
         if self.camera_rate > 1000:
             raise ParameterError(f"SensorParams.camera_rate = {self.camera_rate} Hz: a camera, not a servo")
         if isinstance(self.latency_frames, bool) or not isinstance(self.latency_frames, int) or \
@@ -388,6 +397,10 @@ class PlantParams:
 
     def _check_consistency(self) -> None:
         _positive(self, "gravity")
+        if self.sensor.processing_delay >= self.control_period:
+            raise ParameterError(f"SensorParams.processing_delay = {self.sensor.processing_delay} s: must be below one "
+                                 f"camera frame ({self.control_period:.4g} s); longer delays are latency_frames (whole "
+                                 "frames) plus the rest")
         if self.substeps > 20000:
             raise ParameterError(f"{self.substeps} physics substeps per camera frame (camera_rate "
                                  f"{self.sensor.camera_rate} Hz, max_substep {self.numerics.max_substep} s): at most "

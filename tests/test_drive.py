@@ -186,3 +186,47 @@ def test_no_subnormal_state_after_settling(overrides):
         s, _ = pl.plant_step(s, np.array([0.0, 0.0]), p)
         tiny = (s != 0.0) & (np.abs(s) < np.finfo(float).tiny)
         assert not tiny.any(), [pl.STATE_FIELDS[j] for j in np.flatnonzero(tiny[0])]
+
+
+def test_processing_delay_holds_the_last_command_and_shifts_the_drive_response():
+    """A command issued at a frame start takes effect sensor.processing_delay later. From rest, a delayed frame
+    of n substeps is the undelayed response over n - k substeps (the drives hold still for the first k)."""
+    import numpy as np
+
+    from magnav_gym.params import profile, replace
+    from magnav_gym.physics import plant as pl
+
+    base = profile("P")
+    h, n, k = base.substep, base.substeps, 25
+    delayed = replace(base, **{"sensor.processing_delay": k * h})
+    shorter = replace(base, **{"sensor.camera_rate": 1.0 / ((n - k) * h), "numerics.max_substep": h})
+    assert shorter.substeps == n - k and shorter.substep == np.float64(h) or abs(shorter.substep - h) < 1e-15
+    s0 = pl.initial_state(base, 1)
+    b, _ = pl.plant_step(s0, [0.002, 0.0], delayed)
+    ref, _ = pl.plant_step(s0, [0.002, 0.0], shorter)
+    full, _ = pl.plant_step(s0, [0.002, 0.0], base)
+    np.testing.assert_allclose(b[0, pl.S_X_M], ref[0, pl.S_X_M], rtol=1e-9)
+    np.testing.assert_allclose(b[0, pl.S_X_M_DOT], ref[0, pl.S_X_M_DOT], rtol=1e-9)
+    assert b[0, pl.S_X_M] < full[0, pl.S_X_M]  # the delay shows
+    assert b[0, pl.S_X_M_REF_PREV] == 0.002  # the next frame holds this command for its first k substeps
+
+
+def test_drive_bandwidth_filters_the_setpoint_to_first_order():
+    import math
+
+    import numpy as np
+
+    from magnav_gym.params import profile, replace
+    from magnav_gym.physics import plant as pl
+
+    f = 5.0  # Hz
+    p = replace(profile("P"), **{"drive.setpoint_bandwidth": f})
+    s = pl.initial_state(p, 1)
+    s, _ = pl.plant_step(s, [0.004, 0.3], p)
+    T = p.control_period
+    want = 1.0 - (1.0 - (-math.expm1(-2 * math.pi * f * p.substep))) ** p.substeps  # = 1 - exp(-2 pi f T)
+    assert want == np.float64(1.0 - math.exp(-2 * math.pi * f * T)) or abs(want - (1 - math.exp(-2 * math.pi * f * T))) < 1e-12
+    np.testing.assert_allclose(s[0, pl.S_X_M_REF_F], 0.004 * want, rtol=1e-12)
+    np.testing.assert_allclose(s[0, pl.S_THETA_REF_F], 0.3 * want, rtol=1e-12)
+    fast, _ = pl.plant_step(pl.initial_state(profile("P"), 1), [0.004, 0.3], profile("P"))
+    assert s[0, pl.S_X_M] < fast[0, pl.S_X_M]  # a slower drive

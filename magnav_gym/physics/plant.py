@@ -53,11 +53,14 @@ from .reference import N_REF_COMPONENTS, REFERENCE_FIELDS, SHAPE0, empty_rows, s
 _FM = {'nsz', 'arcp', 'contract', 'afn', 'reassoc'}  # numba fastmath flags of the plant kernels
 
 STATE_FIELDS = ("x", "x_dot", "z", "z_dot", "phi", "phi_dot", "x_m", "x_m_dot", "i_x", "theta_m",
-                "theta_m_dot", "i_theta", "regime", "t")
+                "theta_m_dot", "i_theta", "regime", "t",
+                # the drives' setpoint path: the last frame's command (held for sensor.processing_delay into
+                # the next frame) and the setpoints after the drive's bandwidth filter
+                "x_m_ref_prev", "theta_ref_prev", "x_m_ref_f", "theta_ref_f")
 # index constants: <prefix>_<FIELD NAME IN CAPITALS>, one per entry of the field tuple, in its order
 # (tests/test_plant_layout.py checks every constant against its field's name)
 (S_X, S_X_DOT, S_Z, S_Z_DOT, S_PHI, S_PHI_DOT, S_X_M, S_X_M_DOT, S_I_X, S_THETA_M, S_THETA_M_DOT, S_I_THETA,
- S_REGIME, S_T) = range(len(STATE_FIELDS))
+ S_REGIME, S_T, S_X_M_REF_PREV, S_THETA_REF_PREV, S_X_M_REF_F, S_THETA_REF_F) = range(len(STATE_FIELDS))
 
 DIAG_FIELDS = ("e2_int", "e_abs_max", "N2_int", "N_max", "N_over_time", "N_excess_int", "N", "F_mx",
                "F_mz", "F_fr", "regime", "rest_time", "x_ref")
@@ -73,6 +76,7 @@ PARAM_FIELDS = (
     "drive_model", "x_L", "x_R", "x_ke", "x_km", "x_eta", "x_J", "x_b", "x_ratio", "x_kp", "x_kd",
     "th_L", "th_R", "th_ke", "th_km", "th_eta", "th_J", "th_b", "th_ratio", "th_kp", "th_kd",
     "u_max", "x_min", "x_max", "tau_lag", "force_model", "n_limit", "el_const",
+    "delay_substeps", "setpoint_alpha",
 )
 (P_MASS, P_INERTIA, P_RADIUS, P_WEIGHT, P_FORCE_CONSTANT, P_HALF_X, P_HALF_Y, P_HALF_Z, P_Y_OFFSET, P_MAGNET_Z,
  P_DEPTH,
@@ -81,7 +85,8 @@ PARAM_FIELDS = (
  P_CONTACT_MODEL, P_K_C, P_C_C, P_WALL_Z, P_K_S, P_K_D, P_B1N, P_B3N, P_K_R0, P_GAMMA,
  P_DRIVE_MODEL, P_X_L, P_X_R, P_X_KE, P_X_KM, P_X_ETA, P_X_J, P_X_B, P_X_RATIO, P_X_KP, P_X_KD,
  P_TH_L, P_TH_R, P_TH_KE, P_TH_KM, P_TH_ETA, P_TH_J, P_TH_B, P_TH_RATIO, P_TH_KP, P_TH_KD,
- P_U_MAX, P_X_MIN, P_X_MAX, P_TAU_LAG, P_FORCE_MODEL, P_N_LIMIT, P_EL_CONST) = range(len(PARAM_FIELDS))
+ P_U_MAX, P_X_MIN, P_X_MAX, P_TAU_LAG, P_FORCE_MODEL, P_N_LIMIT, P_EL_CONST,
+ P_DELAY_SUBSTEPS, P_SETPOINT_ALPHA) = range(len(PARAM_FIELDS))
 
 CONTACT_CONSTRAINT, CONTACT_KV = 0, 1
 DRIVE_DC, DRIVE_LAG = 0, 1
@@ -117,6 +122,11 @@ def pack_params(params: PlantParams, n_limit: float = DEFAULT_N_LIMIT) -> np.nda
         "tau_lag": dr.lag_time_constant,
         "force_model": FORCE_EXACT if params.numerics.force_model == "exact" else FORCE_TABLE,
         "n_limit": n_limit, "el_const": params.electrostatic_constant,
+        # a new command takes effect this many substeps into the frame (sensor.processing_delay)
+        "delay_substeps": round(params.sensor.processing_delay / params.substep),
+        # per-substep gain of the drive's setpoint low-pass, 1 - exp(-2 pi f h) (1: no filter)
+        "setpoint_alpha": 1.0 if math.isinf(dr.setpoint_bandwidth) else
+        -math.expm1(-2.0 * math.pi * dr.setpoint_bandwidth * params.substep),
     }
     return np.array([float(v[k]) for k in PARAM_FIELDS])
 
@@ -150,6 +160,8 @@ def initial_state(params: PlantParams, n: int = 1, x0: float = 0.0, x_m0: float 
     s[:, S_X_M] = x_m0
     s[:, S_THETA_M] = theta0
     s[:, S_REGIME] = _c.REST
+    s[:, S_X_M_REF_PREV] = s[:, S_X_M_REF_F] = x_m0  # the drives have held these setpoints before t = 0
+    s[:, S_THETA_REF_PREV] = s[:, S_THETA_REF_F] = theta0
     return s
 
 
@@ -201,8 +213,12 @@ def _advance_model(i, state, cmd, prm, ref, tdata, tmeta, diag, n_sub, h, dc, ta
     ith = state[i, S_I_THETA]
     regime = int(state[i, S_REGIME])
     t = state[i, S_T]
-    xm_ref = cmd[i, 0]
-    th_ref = cmd[i, 1]
+    xm_new, th_new = cmd[i, 0], cmd[i, 1]  # this frame's command ...
+    xm_old, th_old = state[i, S_X_M_REF_PREV], state[i, S_THETA_REF_PREV]  # ... the last one, held until
+    k_new = int(p[P_DELAY_SUBSTEPS])  # the processing delay has passed
+    alpha = p[P_SETPOINT_ALPHA]
+    xm_ref = state[i, S_X_M_REF_F]  # the setpoints the position controllers see (after the bandwidth filter)
+    th_ref = state[i, S_THETA_REF_F]
     m = p[P_MASS]
     r = p[P_RADIUS]
     n_lim = p[P_N_LIMIT]
@@ -249,8 +265,15 @@ def _advance_model(i, state, cmd, prm, ref, tdata, tmeta, diag, n_sub, h, dc, ta
     weight, kc, cc, el = p[P_WEIGHT], p[P_K_C], p[P_C_C], p[P_EL_CONST]
     inertia, ks, kd, b1n, b3n, kr0, gamma = p[P_INERTIA], p[P_K_S], p[P_K_D], p[P_B1N], p[P_B3N], p[P_K_R0], p[P_GAMMA]
     cell = NO_CELL  # the force table's bilinear patch around the MO, kept while it stays in the cell
-    for _ in range(n_sub):
-        # 1. drives -> magnet pose
+    for k in range(n_sub):
+        # 1. drives -> magnet pose (setpoint: the command in force, through the drive's bandwidth)
+        xm_cmd = xm_new if k >= k_new else xm_old
+        th_cmd = th_new if k >= k_new else th_old
+        if alpha >= 1.0:
+            xm_ref, th_ref = xm_cmd, th_cmd
+        else:
+            xm_ref += alpha * (xm_cmd - xm_ref)
+            th_ref += alpha * (th_cmd - th_ref)
         if dc:
             u1 = position_controller(xm_ref, xm, xmd, kpx, kdx, umax)
             xm, xmd, ix = dc_motor_advance(xm, xmd, ix, u1, h, cx)
@@ -338,6 +361,10 @@ def _advance_model(i, state, cmd, prm, ref, tdata, tmeta, diag, n_sub, h, dc, ta
     state[i, S_I_THETA] = _flush(ith)
     state[i, S_REGIME] = regime
     state[i, S_T] = t
+    state[i, S_X_M_REF_PREV] = xm_new
+    state[i, S_THETA_REF_PREV] = th_new
+    state[i, S_X_M_REF_F] = xm_ref
+    state[i, S_THETA_REF_F] = th_ref
     d = diag[i]
     d[D_E2_INT] = e2
     d[D_E_ABS_MAX] = emax
