@@ -29,7 +29,7 @@ from magnav_gym.config import (
     write_run_record,
 )
 from magnav_gym.envs.reward import TERMS
-from magnav_gym.fileio import atomic_write_text
+from magnav_gym.fileio import atomic_write_bytes, atomic_write_text
 from magnav_gym.params import UserInputError
 from magnav_gym.registration import ENV_ID
 
@@ -48,17 +48,21 @@ def _algos():
     return {"ppo": PPO, "sac": SAC}
 
 
-def load_hyperparams(algo: str, path: str | Path | None = None, env_id: str = ENV_ID) -> dict:
-    """The ``env_id`` entry of an rl_zoo3-format YAML, checked against the algorithm's arguments."""
+def load_hyperparams(algo: str, path: str | Path | dict | None = None, env_id: str = ENV_ID) -> dict:
+    """The ``env_id`` entry of an rl_zoo3-format YAML (or of such a mapping), checked against the
+    algorithm's arguments."""
     algos = _algos()
     if algo not in algos:
         raise UserInputError(f"unknown algorithm {algo!r}: use one of {sorted(algos)}")
-    p = resolve_config_path(path) if path else CONFIG_DIR / f"{algo}.yaml"
-    if not p.is_file():
-        raise FileNotFoundError(f"hyperparameter file {str(p)!r} not found; pass --config PATH "
-                                f"(rl_zoo3 format, keyed by {env_id!r})")
-    with open(p, encoding="utf-8") as fh:
-        data = yaml.load(fh, Loader=_Loader) or {}  # noqa: S506 - SafeLoader subclass
+    if isinstance(path, dict):
+        p, data = Path("<mapping>"), path
+    else:
+        p = resolve_config_path(path) if path else CONFIG_DIR / f"{algo}.yaml"
+        if not p.is_file():
+            raise FileNotFoundError(f"hyperparameter file {str(p)!r} not found; pass --config PATH "
+                                    f"(rl_zoo3 format, keyed by {env_id!r})")
+        with open(p, encoding="utf-8") as fh:
+            data = yaml.load(fh, Loader=_Loader) or {}  # noqa: S506 - SafeLoader subclass
     if env_id not in data:
         raise ConfigError(f"{p}: no entry for {env_id!r} (found {sorted(data)})")
     hp = dict(data[env_id])
@@ -80,7 +84,8 @@ CURVE_FIELDS = ("step", "wall_s", "eval_Er", "eval_ErMax", "eval_NMax", "eval_lo
                 "mc_mode3_Er", "mc_mode3_NMax", "rollout_ep_rew_mean")
 
 
-def _metrics_callback(eval_every: int, n_episodes: int, seed: int, env_cfg, outdir: Path, t0: float):
+def _metrics_callback(eval_every: int, n_episodes: int, seed: int, env_cfg, outdir: Path, t0: float,
+                      on_eval=None):
     """Reward terms and cost from ``info`` (means per rollout) to TensorBoard and, every ``eval_every``
     steps, ``n_episodes`` deterministic episodes on fixed seeds (never the benchmark's) of (a) the training
     env and (b) the Monte Carlo task with the policy's interface, beside mode 3 on the same seeds. Each
@@ -143,6 +148,8 @@ def _metrics_callback(eval_every: int, n_episodes: int, seed: int, env_cfg, outd
                    self._mode3["Er"], self._mode3["NMax"], ret)
             self._rows.append(",".join(repr(float(v)) for v in row))
             atomic_write_text(self._curve, ",".join(CURVE_FIELDS) + "\n" + "\n".join(self._rows) + "\n")
+            if on_eval is not None:
+                on_eval(dict(zip(CURVE_FIELDS, row)))
             return out
 
     return _TaskMetrics()
@@ -272,7 +279,8 @@ def train(algo: str, *, timesteps: int | None = None, seed: int = 0, out: str | 
           config: str | Path | None = None, env_config: str | Path | None = None,
           env_overrides: dict | None = None, resume: bool = False,
           n_envs: int | None = None, checkpoint_every: int = 50_000, eval_every: int = 50_000,
-          eval_episodes: int = 16, progress: bool = True, quiet: bool = False, threads: int = 1) -> Path:
+          eval_episodes: int = 16, progress: bool = True, quiet: bool = False, threads: int = 1,
+          on_eval=None) -> Path:
     """Train and save ``model.zip`` + ``vecnormalize.json`` + ``run.yaml`` + ``train.json`` into ``out``.
 
     ``config``: hyperparameters (rl_zoo3 YAML); ``env_config``: the env (an env YAML, as for ``gym.make``),
@@ -283,6 +291,7 @@ def train(algo: str, *, timesteps: int | None = None, seed: int = 0, out: str | 
     warning; a run killed before its first checkpoint starts again in its folder), and refuses when the
     algorithm, hyperparameters, env config or magnav-gym version differ from the run's first start.
     Resuming restores the weights and optimiser states (no pickle is loaded); SAC refills its replay buffer.
+    ``on_eval(row)``: called with each training-time evaluation (the ``curve.csv`` row as a dict).
     """
     import warnings
 
@@ -363,8 +372,8 @@ def train(algo: str, *, timesteps: int | None = None, seed: int = 0, out: str | 
     done = int(model.num_timesteps)
     remaining = max(total - done, 0)
     ckcb = _checkpoint_callback(checkpoint_every, ckdir)
-    callbacks = CallbackList([ckcb, _metrics_callback(eval_every, eval_episodes, 12345, env_cfg, outdir, t0)]
-                             + callbacks_extra)
+    callbacks = CallbackList([ckcb, _metrics_callback(eval_every, eval_episodes, 12345, env_cfg, outdir, t0,
+                                                      on_eval)] + callbacks_extra)
     if remaining:
         try:
             model.learn(remaining, callback=callbacks, progress_bar=progress, reset_num_timesteps=ck is None,
@@ -443,24 +452,56 @@ def parse_seeds(spec: str) -> list[int]:
 
 
 def train_seeds(algo: str, seeds: list[int], *, out: str | Path | None = None, quiet: bool = False,
-                **kwargs) -> Path:
+                backend=None, **kwargs) -> Path:
     """Train one run per seed into ``out/seed<k>/`` (same config, seeds from ``parse_seeds``) and write
     ``out/recipe.json`` (algorithm, seeds, config files, wall time per seed). A seed whose folder already
-    holds a finished model is kept (so an interrupted multi-seed run continues where it stopped)."""
-    outdir = Path(out) if out else Path("runs") / "train" / f"{algo}-seeds"
+    holds a finished model is kept (so an interrupted multi-seed run continues where it stopped).
+
+    ``backend`` (``experiments.execution``): with Ray, each seed is a task that trains on a worker (in the
+    worker's temporary folder) and returns the run's files, which this process writes into ``out``; the
+    configs travel as data, so workers need only the installed package."""
+    outdir = (Path(out) if out else Path("runs") / "train" / f"{algo}-seeds").resolve()
     outdir.mkdir(parents=True, exist_ok=True)
-    walls = {}
-    for s in seeds:
-        run = outdir / f"seed{s}"
-        if (run / "model.zip").is_file() and (run / "train.json").is_file():
+    todo = [s for s in seeds if not ((outdir / f"seed{s}" / "model.zip").is_file()
+                                     and (outdir / f"seed{s}" / "train.json").is_file())]
+    if not quiet:
+        for s in sorted(set(seeds) - set(todo)):
+            print(f"seed {s}: finished earlier ({outdir / f'seed{s}'}), kept")
+    if backend is not None and backend.name != "local" and todo:
+        from magnav_gym.config import to_dict
+
+        with open(resolve_config_path(kwargs["config"]) if kwargs.get("config") else CONFIG_DIR / f"{algo}.yaml",
+                  encoding="utf-8") as fh:
+            hp_data = yaml.load(fh, Loader=_Loader)  # noqa: S506 - SafeLoader subclass
+        env = kwargs.get("env_config")
+        unit_kw = dict(kwargs, config=hp_data, env_config=to_dict(make_config(env)) if env is not None else None)
+        units = [{"algo": algo, "seed": s, "kwargs": unit_kw} for s in todo]
+        for unit, files in backend.map(train_unit, units):
+            run = outdir / f"seed{unit['seed']}"
+            for rel, data in files.items():
+                atomic_write_bytes(run / rel, data)
             if not quiet:
-                print(f"seed {s}: finished earlier ({run}), kept")
-        else:
+                print(f"seed {unit['seed']}: trained on the cluster, wrote {run}")
+    else:
+        for s in todo:
+            run = outdir / f"seed{s}"
             resume = (run / "train_start.json").is_file()  # an interrupted seed continues
             train(algo, seed=s, out=run, quiet=quiet, resume=resume, **kwargs)
-        walls[s] = json.loads((run / "train.json").read_text())["wall_seconds_this_run"]
+    walls = {s: json.loads((outdir / f"seed{s}" / "train.json").read_text())["wall_seconds_this_run"] for s in seeds}
     rec = {"algo": algo, "seeds": seeds, "config": str(kwargs.get("config") or CONFIG_DIR / f"{algo}.yaml"),
            "env_config": str(kwargs.get("env_config")), "timesteps": kwargs.get("timesteps"),
            "wall_seconds_per_seed": walls}
     atomic_write_text(outdir / "recipe.json", json.dumps(rec, indent=2, default=str))
     return outdir
+
+
+def train_unit(unit: dict) -> dict[str, bytes]:
+    """One training seed as a work unit: train in a temporary folder and return the run's files (without
+    checkpoints) as {relative path: bytes}."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory(prefix="magnav-train-") as d:
+        run = Path(d) / "run"
+        train(unit["algo"], seed=int(unit["seed"]), out=run, quiet=True, progress=False, **unit["kwargs"])
+        return {str(f.relative_to(run)): f.read_bytes() for f in run.rglob("*")
+                if f.is_file() and "checkpoints" not in f.relative_to(run).parts}

@@ -167,6 +167,20 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--no-sweep", action="store_true", help="skip the mode-3 tuning sweep of the Er-NMax figure")
     b.add_argument("--suite", default=None, help="suite file (default: the shipped configs/benchmark.yaml)")
     b.add_argument("--out", default=None, help="output folder (default: a new results/benchmark-<time>)")
+    tn = sub.add_parser("tune", help="hyperparameter search with Ray Tune (Optuna search, ASHA early stopping)")
+    tn.add_argument("--algo", required=True, choices=["ppo", "sac"], help="Stable-Baselines3 algorithm")
+    tn.add_argument("--space", default=None, help="search-space file (default configs/tune/<algo>.yaml)")
+    tn.add_argument("--trials", type=int, default=8, help="number of trials")
+    tn.add_argument("--timesteps", type=int, default=200_000, help="env steps per trial at most")
+    tn.add_argument("--eval-every", type=int, default=50_000, help="env steps between the reported evaluations")
+    tn.add_argument("--out", default=None, help="output folder (default: a new results/tune-<algo>-<time>)")
+    tn.add_argument("--address", default=None, help="Ray cluster address (default: a local Ray instance)")
+    for sp in (rp, t, e, c, b):
+        sp.add_argument("--backend", default="local", choices=["local", "ray"],
+                        help="where the work units run: this process, or Ray (a cluster at --address, or a "
+                             "local Ray instance)")
+        sp.add_argument("--address", default=None, help="Ray cluster address, e.g. auto or ray://host:10001")
+    b.add_argument("--resume", action="store_true", help="continue the run in --out, reusing its finished cells")
     args = ap.parse_args(argv)
     from magnav_gym.params import UserInputError
 
@@ -185,14 +199,21 @@ def main(argv: list[str] | None = None) -> int:
             if not 1 <= args.episodes <= MAX_EPISODES:
                 raise UserInputError(f"--episodes {args.episodes}: an integer in 1..{MAX_EPISODES}")
             out = output_dir(args.out, f"eval-{Path(args.policy).stem}-{args.scenario}", args.overwrite)
-            evaluate(args.policy, args.scenario, args.episodes, args.seed, str(out), args.config,
-                     allow_pickle=args.allow_pickle, overwrite=True)
+            from magnav_gym.experiments.execution import make_backend
+
+            be = make_backend(args.backend, args.address)
+            try:
+                evaluate(args.policy, args.scenario, args.episodes, args.seed, str(out), args.config,
+                         allow_pickle=args.allow_pickle, overwrite=True, backend=be)
+            finally:
+                be.shutdown()
         elif args.cmd == "reproduce":
             from magnav_gym.experiments.reproduce import reproduce
 
             if args.trials is not None and not 2 <= args.trials <= 100_000:
                 raise UserInputError(f"--trials {args.trials}: need 2..100000 (at least 2 for the statistics)")
-            reproduce(args.out, quick=args.quick, resume=args.resume, trials=args.trials)
+            reproduce(args.out, quick=args.quick, resume=args.resume, trials=args.trials, backend=args.backend,
+                      address=args.address)
         elif args.cmd == "train":
             from magnav_agents.train import train
 
@@ -206,15 +227,30 @@ def main(argv: list[str] | None = None) -> int:
 
                 if args.resume:
                     raise UserInputError("--seeds continues an interrupted multi-seed run by itself; drop --resume")
-                train_seeds(args.algo, parse_seeds(args.seeds), out=args.out, **kw)
+                from magnav_gym.experiments.execution import make_backend
+
+                be = make_backend(args.backend, args.address)
+                try:
+                    train_seeds(args.algo, parse_seeds(args.seeds), out=args.out, backend=be, **kw)
+                finally:
+                    be.shutdown()
             else:
+                if args.backend != "local":
+                    raise UserInputError("--backend ray trains several seeds at once: use it with --seeds")
                 train(args.algo, seed=args.seed, out=args.out, resume=args.resume, **kw)
         elif args.cmd == "compare":
             from magnav_gym.experiments.compare import compare
 
             if not 2 <= args.trials <= 100_000:
                 raise UserInputError(f"--trials {args.trials}: need 2..100000 (at least 2 for the statistics)")
-            compare(tuple(p for p in args.policies.split(",") if p), args.trials, args.seed, args.out)
+            from magnav_gym.experiments.execution import make_backend
+
+            be = make_backend(args.backend, args.address)
+            try:
+                compare(tuple(p for p in args.policies.split(",") if p), args.trials, args.seed, args.out,
+                        backend=be)
+            finally:
+                be.shutdown()
         elif args.cmd == "benchmark":
             from magnav_gym.experiments.benchmark import benchmark
 
@@ -228,8 +264,20 @@ def main(argv: list[str] | None = None) -> int:
                     learned[name] = path
             if args.trials is not None and not 2 <= args.trials <= 100_000:
                 raise UserInputError(f"--trials {args.trials}: need 2..100000")
-            benchmark(learned, suite=args.suite, tasks=args.tasks.split(",") if args.tasks else None,
-                      trials=args.trials, quick=args.quick, out=args.out, sweep=not args.no_sweep)
+            from magnav_gym.experiments.execution import make_backend
+
+            be = make_backend(args.backend, args.address)
+            try:
+                benchmark(learned, suite=args.suite, tasks=args.tasks.split(",") if args.tasks else None,
+                          trials=args.trials, quick=args.quick, out=args.out, sweep=not args.no_sweep, backend=be,
+                          resume=args.resume)
+            finally:
+                be.shutdown()
+        elif args.cmd == "tune":
+            from magnav_agents.tune import tune_hyperparameters
+
+            tune_hyperparameters(args.algo, space=args.space, trials=args.trials, timesteps=args.timesteps,
+                                 eval_every=args.eval_every, out=args.out, address=args.address)
     except (UserInputError, FileNotFoundError, FileExistsError, PermissionError) as exc:
         # a user's mistake: one line that names it and the fix (anything else is a bug: full traceback)
         msg = str(exc)

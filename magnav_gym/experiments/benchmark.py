@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..config import ConfigError, EnvConfig, TerminationParams, from_dict, load_yaml, make_config
+from ..config import ConfigError, EnvConfig, TerminationParams, from_dict, load_yaml, make_config, to_dict
 from ..metrics import KEYS
 from ..params import UserInputError
 from .rollout import rollout, trial_seeds
@@ -159,6 +159,14 @@ class Controller:
             return None
         return learned_interface(self.path)
 
+    def spec(self, rng_seed: int = 0) -> dict:
+        """The plain-data description of this controller for a work unit (``units.make_unit_policy``)."""
+        if self.kind == "scripted":
+            return {"kind": "scripted", "name": self.name}
+        if self.kind == "random":
+            return {"kind": "random", "seed": int(rng_seed)}
+        return {"kind": "learned", "path": str(self.path), "sha1": _sha1(self.path)}
+
     def make(self, task: Task, rng_seed: int = 0):
         from ..controllers import RandomPolicy, make_policy
 
@@ -169,6 +177,12 @@ class Controller:
         from magnav_agents.factory import load_agent
 
         return load_agent(self.path, task_env(task.config, self.interface()))
+
+
+def _sha1(path: Path) -> str:
+    import hashlib
+
+    return hashlib.sha1(Path(path).read_bytes()).hexdigest()
 
 
 def learned_interface(model_path: Path) -> EnvConfig:
@@ -274,28 +288,43 @@ def _sweep_grid(quick: bool) -> tuple[np.ndarray, np.ndarray]:
     return ns, kf
 
 
-def mode3_sweep(task: Task, seeds: list[int], quick: bool = False, progress: bool = False) -> dict[str, np.ndarray]:
-    """Mean Er and NMax of every Figure-9 tuning of mode 3 over ``seeds`` (one batched rollout)."""
-    from ..controllers import Mode3
+def sweep_units(task: Task, seeds: list[int], quick: bool) -> list[dict]:
+    """The Figure-9 tunings of mode 3 on ``seeds`` as rollout units (groups of tunings per batch)."""
     from .rollout import MAX_BATCH
 
     ns, kf = _sweep_grid(quick)
     k = len(seeds)
-    per = max(1, MAX_BATCH // k)  # tunings per batched rollout (the policy holds one tuning per env)
-    out = {"Er": [], "NMax": []}
-    for j in range(0, len(ns), per):
-        g_ns, g_kf = ns[j:j + per], kf[j:j + per]
-        pol = Mode3(task.config, n_star=np.repeat(g_ns, k), k_f=np.repeat(g_kf, k))
-        r = rollout(pol, task.config, list(seeds) * len(g_ns), progress=progress, desc=f"{task.name} sweep")
-        for m in out:
-            out[m].append(np.asarray(r.metrics[m]).reshape(len(g_ns), k).mean(axis=1))
-    return {"n_star": ns, "k_f": kf, **{m: np.concatenate(v) for m, v in out.items()}}
+    per = max(1, min(len(ns), MAX_BATCH // k, 60))
+    cfg = to_dict(task.config)
+    return [{"policy": {"kind": "scripted", "name": "mode3",
+                        "kwargs": {"n_star": np.repeat(ns[j:j + per], k).tolist(),
+                                   "k_f": np.repeat(kf[j:j + per], k).tolist()}},
+             "config": cfg, "seeds": list(seeds) * len(ns[j:j + per]), "sweep_first": j, "tunings": len(ns[j:j + per]),
+             "per_tuning": k} for j in range(0, len(ns), per)]
+
+
+def mode3_sweep(task: Task, seeds: list[int], quick: bool = False, progress: bool = False, backend=None
+                ) -> dict[str, np.ndarray]:
+    """Mean Er and NMax of every Figure-9 tuning of mode 3 over ``seeds``."""
+    from .execution import LocalBackend
+    from .units import rollout_unit
+
+    ns, kf = _sweep_grid(quick)
+    got = {u["sweep_first"]: (u, r) for u, r in (backend or LocalBackend()).map(rollout_unit,
+                                                                              sweep_units(task, seeds, quick))}
+    return _sweep_result(ns, kf, [got[j] for j in sorted(got)])
+
+
+def _sweep_result(ns, kf, parts) -> dict[str, np.ndarray]:
+    out = {m: np.concatenate([np.asarray(r[m]).reshape(u["tunings"], u["per_tuning"]).mean(axis=1) for u, r in parts])
+           for m in ("Er", "NMax")}
+    return {"n_star": ns, "k_f": kf, **out}
 
 
 def benchmark(learned: dict[str, str | Path] | None = None, *, scripted=SCRIPTED, suite: str | Path | None = None,
               tasks: list[str] | None = None, trials: int | None = None, quick: bool = False,
               out: str | Path | None = None, sweep: bool = True, progress: bool = True,
-              quiet: bool = False, seed: int | None = None) -> Path:
+              quiet: bool = False, seed: int | None = None, backend=None, resume: bool = False) -> Path:
     """Run every controller on every task of the suite and write the report (see the module docstring).
 
     learned: recipe name -> a shipped recipe folder, a run folder, or a glob of run folders (one per
@@ -320,21 +349,54 @@ def benchmark(learned: dict[str, str | Path] | None = None, *, scripted=SCRIPTED
     controllers = [Controller(m, "scripted") for m in scripted] + [Controller("random", "random")]
     for seeds_of in recipes.values():
         controllers += seeds_of
-    outdir = output_dir(out, "benchmark-quick" if quick else "benchmark")  # checked before any work
+    if resume:
+        if out is None or not Path(out).is_dir():
+            raise FileNotFoundError(f"--resume needs the --out folder of the run to continue (got {out!r})")
+        outdir = Path(out)
+    else:
+        outdir = output_dir(out, "benchmark-quick" if quick else "benchmark")  # checked before any work
 
-    results: dict[str, dict[str, dict[str, np.ndarray]]] = {}  # task -> controller label -> metrics
+    from .execution import LocalBackend
+    from .results import ResultsDir
+    from .units import rollout_unit
+
+    be = backend or LocalBackend()
+    rd = ResultsDir(outdir)
+    results: dict[str, dict[str, dict[str, np.ndarray]]] = {t.name: {} for t in chosen}  # task -> label -> metrics
     sweeps: dict[str, dict[str, np.ndarray]] = {}
+    units, sweep_parts = [], {}
     for task in chosen:
-        res = {}
         for c in controllers:
-            res[c.label] = run_controller(c.make(task, rng_seed=su.seed), task, seeds, interface=c.interface(),
-                                          progress=progress, desc=f"{task.name} {c.label}")
-        results[task.name] = res
-        save_npz(outdir / "data" / f"{task.name}.npz", seeds=np.array(seeds, dtype=np.int64),
-                 **{f"{lab}::{k}": v for lab, m in res.items() for k, v in m.items()})
+            name = f"data/{task.name}/{c.label.replace('/', '__')}.npz"
+            spec = c.spec(su.seed)
+            meta = {"stage": "benchmark", "task": task.name, "task_config": to_dict(task.config), "controller": c.label,
+                    "policy": spec, "seed": su.seed, "trials": n}
+            data = rd.load_valid(name, meta, seeds) if resume else None
+            if data is not None:
+                results[task.name][c.label] = data
+                continue
+            units.append({"policy": spec, "config": to_dict(task_env(task.config, c.interface())), "seeds": seeds,
+                          "name": name, "meta": meta, "key": (task.name, c.label)})
         if sweep:
-            sweeps[task.name] = mode3_sweep(task, seeds[: (5 if quick else 20)], quick, progress)
-            save_npz(outdir / "data" / f"{task.name}_sweep.npz", **sweeps[task.name])
+            sweep_parts[task.name] = []
+            for u in sweep_units(task, seeds[: (5 if quick else 20)], quick):
+                units.append(dict(u, key=(task.name, "__sweep__", u["sweep_first"])))
+    bar = _bar(len(units), "benchmark units", progress)
+    for unit, res in be.map(rollout_unit, units):
+        key = unit["key"]
+        if key[1] == "__sweep__":
+            sweep_parts[key[0]].append((unit, res))
+        else:
+            rd.save_npz(unit["name"], unit["meta"], **{k: res[k] for k in KEYS + ("terminated", "seeds")})  # arrays only
+            results[key[0]][key[1]] = {k: res[k] for k in KEYS + ("terminated",)}
+        if bar is not None:
+            bar.update(1)
+    if bar is not None:
+        bar.close()
+    for tname, parts in sweep_parts.items():
+        ns, kf = _sweep_grid(quick)
+        sweeps[tname] = _sweep_result(ns, kf, sorted(parts, key=lambda ur: ur[0]["sweep_first"]))
+        save_npz(outdir / "data" / f"{tname}_sweep.npz", **sweeps[tname])
 
     # ---- tidy table
     lines = ["controller,training_seed,shipped,task,split,trial,trial_seed,terminated," + ",".join(KEYS)]
@@ -407,6 +469,16 @@ def benchmark(learned: dict[str, str | Path] | None = None, *, scripted=SCRIPTED
         print(md)
         print(f"wrote {outdir}/report.md, report.json, results.csv, {', '.join(figs)}")
     return outdir
+
+
+def _bar(total: int, desc: str, progress: bool):
+    if not (progress and total):
+        return None
+    try:
+        from tqdm.auto import tqdm
+    except ImportError:
+        return None
+    return tqdm(total=total, desc=desc, leave=False, unit="unit")
 
 
 def _finite(v) -> np.ndarray:

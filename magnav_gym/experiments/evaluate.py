@@ -24,13 +24,22 @@ from .rollout import rollout, trial_seeds
 
 
 def shipped_policies() -> dict[str, Path]:
-    """Trained policies shipped in ``agents/policies/<name>/model.zip`` (installed as magnav_agents)."""
+    """Trained policies shipped in ``agents/policies/<name>/`` (installed as magnav_agents): the model.zip of
+    the recipe's shipped (median) seed, ``seeds/seed<k>/model.zip`` named in ``recipe.json``."""
+    import json
+
     try:
         import magnav_agents
     except ImportError:
         return {}
     root = Path(magnav_agents.__file__).parent / "policies"
-    return {p.parent.name: p for p in sorted(root.glob("*/model.zip"))}
+    out = {}
+    for rec in sorted(root.glob("*/recipe.json")):
+        seed = json.loads(rec.read_text()).get("shipped_seed")
+        model = rec.parent / "seeds" / f"seed{seed}" / "model.zip"
+        if model.is_file():
+            out[rec.parent.name] = model
+    return out
 
 
 def policy_env_config(name_or_path: str):
@@ -94,6 +103,25 @@ def _check_trained_config(path: Path, config: EnvConfig) -> None:
                              f"{part} = {to_dict(have)}: evaluate it with a --config that matches {rec}")
 
 
+def _rollout_on(backend, policy: str, cfg: EnvConfig, seeds: list[int], allow_pickle: bool):
+    from .rollout import Rollout
+    from .units import chunks, rollout_unit
+
+    if policy in POLICIES:
+        spec = {"kind": "scripted", "name": policy}
+    else:
+        if allow_pickle:
+            raise ValueError("--allow-pickle evaluations run on the local backend only")
+        path = shipped_policies().get(policy, Path(policy))
+        spec = {"kind": "learned", "path": str(path / "model.zip" if path.is_dir() else path)}
+    units = [{"policy": spec, "config": to_dict(cfg), "seeds": c, "first": k}
+             for k, c in enumerate(chunks(seeds, 1000))]
+    got = {u["first"]: r for u, r in backend.map(rollout_unit, units)}
+    parts = [got[k] for k in sorted(got)]
+    return Rollout({k: np.concatenate([p[k] for p in parts]) for k in KEYS}, list(seeds),
+                   [d for p in parts for d in p["perturbations"]], np.concatenate([p["terminated"] for p in parts]))
+
+
 def summarize(metrics: dict[str, np.ndarray]) -> dict[str, dict[str, float]]:
     out = {}
     for k in KEYS:
@@ -150,7 +178,7 @@ MAX_EPISODES = 100_000
 
 def evaluate(policy: str, scenario: str = "mc", episodes: int = 100, seed: int = 7, out: str | None = None,
              config=None, overrides: dict | None = None, progress: bool = True, quiet: bool = False,
-             allow_pickle: bool = False, overwrite: bool = False) -> dict:
+             allow_pickle: bool = False, overwrite: bool = False, backend=None) -> dict:
     """Evaluate ``policy`` on ``episodes`` sampled plants; with ``out``, write the files there (an existing
     non-empty folder is refused unless ``overwrite``; checked before the evaluation runs)."""
     if isinstance(episodes, bool) or not isinstance(episodes, int) or not 1 <= episodes <= MAX_EPISODES:
@@ -162,9 +190,12 @@ def evaluate(policy: str, scenario: str = "mc", episodes: int = 100, seed: int =
         cfg = make_config(config, scenario_name=scenario, overrides=overrides)
     else:
         cfg = make_config(config, overrides=overrides)
-    pol = load_policy(policy, cfg, allow_pickle=allow_pickle)
+    pol = load_policy(policy, cfg, allow_pickle=allow_pickle)  # checks the files (and their safety) here
     seeds = trial_seeds(seed, episodes)
-    r = rollout(pol, cfg, seeds, progress=progress, desc=policy)
+    if backend is None or backend.name == "local":
+        r = rollout(pol, cfg, seeds, progress=progress, desc=policy)
+    else:  # chunks of trials as units on the cluster (per-trial results do not depend on the chunks)
+        r = _rollout_on(backend, policy, cfg, seeds, allow_pickle)
     summary = summarize(r.metrics)
     line = format_summary(policy, summary)
     result = {"policy": policy, "scenario": scenario, "episodes": episodes, "seed": seed,

@@ -26,14 +26,13 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import code_version
 from ..config import make_config, to_dict, versions, write_run_record
-from ..controllers import Mode3, make_policy
-from ..fileio import atomic_write_text, save_figure, save_npz
+from ..fileio import save_figure
 from ..metrics import DISPLAY, KEYS, fmt
 from ..params import UserInputError
 from . import stats as S
-from .rollout import rollout, trial_seeds
+from .results import ResultsDir
+from .rollout import trial_seeds
 
 MODES = ("mode1", "mode2", "mode3")
 METRICS4 = ("Er", "ErMax", "In", "NMax")
@@ -60,86 +59,61 @@ def _rel(ours: float, paper: float | None) -> str:
     return "n/a" if paper is None else f"{(ours / paper - 1) * 100:+.1f} %"
 
 
-class _Run:
-    """The results folder: atomic writes, and checked reuse for --resume.
-
-    Every data file carries ``_meta``: the stage, its settings and the code version
-    (``magnav_gym.code_version``). ``load_valid`` returns a file's arrays only if it reads whole and its
-    meta matches what the stage would compute now; otherwise (truncated, from another mode or setting, from
-    other code, other seeds) it warns and returns None, and the stage recomputes it."""
-
-    def __init__(self, path: Path):
-        self.path = path
-        path.mkdir(parents=True, exist_ok=True)
-
-    def has(self, name: str) -> bool:
-        return (self.path / name).is_file()
-
-    def save_npz(self, name: str, meta: dict | None = None, **arrays) -> None:
-        if meta is not None:
-            arrays["_meta"] = np.array(json.dumps({**meta, "code": code_version()}, sort_keys=True))
-        save_npz(self.path / name, **arrays)
-
-    def load_npz(self, name: str) -> dict:
-        with np.load(self.path / name, allow_pickle=False) as z:
-            return {k: z[k] for k in z.files}
-
-    def load_valid(self, name: str, meta: dict, seeds=None) -> dict | None:
-        if not self.has(name):
-            return None
-        import warnings
-
-        why = None
-        try:
-            data = self.load_npz(name)
-            got = json.loads(str(data.pop("_meta"))) if "_meta" in data else None
-        except (OSError, ValueError, KeyError, EOFError) as exc:  # truncated or not an npz
-            data, got, why = None, None, f"unreadable ({type(exc).__name__})"
-        want = {**meta, "code": code_version()}
-        if why is None and got != json.loads(json.dumps(want, sort_keys=True)):
-            diff = sorted(k for k in set(want) | set(got or {}) if (got or {}).get(k) != want.get(k))
-            why = f"made with other {', '.join(diff)}" if got else "has no provenance"
-        if why is None and seeds is not None and not np.array_equal(data.get("seeds"), np.asarray(seeds)):
-            why = "made for other trial seeds"
-        if why is not None:
-            warnings.warn(f"{self.path / name} {why}: recomputing it", stacklevel=3)
-            return None
-        return data
-
-    def text(self, name: str, text: str) -> None:
-        atomic_write_text(self.path / name, text)
-
-
 # ------------------------------------------------------------------------------------------ stages
-def _monte_carlo(run: _Run, tag: str, overrides: dict, n: int, seed: int, chunk: int, progress: bool,
-                 stop_after: int | None) -> dict[str, dict[str, np.ndarray]]:
-    """Per mode: metrics arrays over n trials, from chunk files (computed where missing)."""
-    cfg = make_config(overrides=overrides)
+def _monte_carlo(run: ResultsDir, tag: str, overrides: dict, n: int, seed: int, chunk: int, progress: bool,
+                 stop_after: int | None, backend) -> dict[str, dict[str, np.ndarray]]:
+    """Per mode: metrics arrays over n trials, from chunk files; missing or invalid chunks are computed as
+    units on ``backend`` (each a batch of trials) and saved by this process as they finish."""
+    from .units import rollout_unit
+
+    cfg = to_dict(make_config(overrides=overrides))
     seeds = trial_seeds(seed, n)
-    out: dict[str, dict[str, np.ndarray]] = {}
-    done_chunks = 0
+    parts: dict[tuple[str, int], dict] = {}
+    todo = []
     for mode in MODES:
-        parts = []
         for c0 in range(0, n, chunk):
             name = f"{tag}/{mode}_{c0:04d}.npz"
             meta = {"stage": tag, "mode": mode, "overrides": overrides, "seed": seed, "first": c0}
             data = run.load_valid(name, meta, seeds[c0:c0 + chunk])
             if data is None:
-                if stop_after is not None and done_chunks >= stop_after:
-                    raise KeyboardInterrupt(f"stopped after {stop_after} chunk(s) (test hook)")
-                r = rollout(make_policy(mode, cfg), cfg, seeds[c0:c0 + chunk], progress=progress,
-                            desc=f"{tag} {mode} {c0}")
-                run.save_npz(name, meta, seeds=np.array(r.seeds, dtype=np.int64),
-                             terminated=r.terminated, **{k: r.metrics[k] for k in KEYS})
-                done_chunks += 1
-                data = run.load_npz(name)
-                data.pop("_meta")
-            parts.append(data)
-        out[mode] = {k: np.concatenate([p[k] for p in parts]) for k in KEYS + ("seeds", "terminated")}
+                todo.append({"policy": {"kind": "scripted", "name": mode}, "config": cfg,
+                             "seeds": seeds[c0:c0 + chunk], "name": name, "meta": meta, "key": (mode, c0)})
+            else:
+                parts[(mode, c0)] = data
+    for done, (unit, res) in enumerate(_progress_map(backend, rollout_unit, todo, f"{tag} chunks", progress), 1):
+        run.save_npz(unit["name"], unit["meta"], seeds=res["seeds"], terminated=res["terminated"],
+                     **{k: res[k] for k in KEYS})
+        parts[unit["key"]] = {k: res[k] for k in KEYS + ("seeds", "terminated")}
+        if stop_after is not None and done >= stop_after and done < len(todo):
+            raise KeyboardInterrupt(f"stopped after {stop_after} chunk(s) (test hook)")
+    out: dict[str, dict[str, np.ndarray]] = {}
+    for mode in MODES:
+        ps = [parts[(mode, c0)] for c0 in range(0, n, chunk)]
+        out[mode] = {k: np.concatenate([p[k] for p in ps]) for k in KEYS + ("seeds", "terminated")}
     return out
 
 
-def _table4(run: _Run, progress: bool) -> dict:
+def _progress_map(backend, fn, units: list, desc: str, progress: bool):
+    """``backend.map`` with a progress bar over the units (tqdm, when installed)."""
+    bar = None
+    if progress and units:
+        try:
+            from tqdm.auto import tqdm
+
+            bar = tqdm(total=len(units), desc=desc, leave=False, unit="unit")
+        except ImportError:
+            pass
+    for item in backend.map(fn, units):
+        if bar is not None:
+            bar.update(1)
+        yield item
+    if bar is not None:
+        bar.close()
+
+
+def _table4(run: ResultsDir, progress: bool, backend) -> dict:
+    from .units import rollout_unit
+
     overrides = {"scenario": "sim", "randomization.enabled": False}
     cfg = make_config(scenario_name="sim", overrides={"randomization.enabled": False})
     res, traces = {}, {}
@@ -150,19 +124,23 @@ def _table4(run: _Run, progress: bool) -> dict:
             res[mode] = {k: float(z[f"{mode}_{k}"]) for k in KEYS}
             traces[mode] = {k.split("__")[1]: z[k] for k in z if k.startswith(f"{mode}__")}
         return {"metrics": res, "traces": traces, "overrides": overrides}
+    units = [{"policy": {"kind": "scripted", "name": m}, "config": to_dict(cfg), "seeds": trial_seeds(7, 1),
+              "record": True, "mode": m} for m in MODES]
     arrays = {}
+    for unit, r in _progress_map(backend, rollout_unit, units, "table4", progress):
+        mode = unit["mode"]
+        res[mode] = {k: float(r[k][0]) for k in KEYS}
+        traces[mode] = {k: v[:, 0] for k, v in r["traces"].items()}
     for mode in MODES:
-        r = rollout(make_policy(mode, cfg), cfg, trial_seeds(7, 1), record=True, progress=progress,
-                    desc=f"table4 {mode}")
-        res[mode] = {k: float(r.metrics[k][0]) for k in KEYS}
-        traces[mode] = {k: v[:, 0] for k, v in r.traces.items()}
         arrays.update({f"{mode}_{k}": np.array(v) for k, v in res[mode].items()})
         arrays.update({f"{mode}__{k}": v for k, v in traces[mode].items()})
     run.save_npz("table4/data.npz", meta, **arrays)
     return {"metrics": res, "traces": traces, "overrides": overrides}
 
 
-def _pareto(run: _Run, quick: bool, progress: bool) -> dict:
+def _pareto(run: ResultsDir, quick: bool, progress: bool, backend) -> dict:
+    from .units import rollout_unit
+
     meta = {"stage": "pareto", "quick": quick}
     data = run.load_valid("pareto/data.npz", meta)
     if data is not None:
@@ -170,10 +148,14 @@ def _pareto(run: _Run, quick: bool, progress: bool) -> dict:
     n_star = np.linspace(0.3e-6, 3.0e-6, 5 if quick else 25)
     k_f = np.logspace(math.log10(0.05), math.log10(5.0), 3 if quick else 12)
     ns, kf = (a.ravel() for a in np.meshgrid(n_star, k_f, indexing="ij"))
-    cfg = make_config(overrides={"randomization.enabled": False})
-    pol = Mode3(cfg, n_star=ns, k_f=kf)
-    r = rollout(pol, cfg, [trial_seeds(7, 1)[0]] * len(ns), progress=progress, desc="pareto")
-    data = {"n_star": ns, "k_f": kf, **{k: r.metrics[k] for k in KEYS}}
+    cfg = to_dict(make_config(overrides={"randomization.enabled": False}))
+    seed = trial_seeds(7, 1)[0]
+    per = 60  # tunings per unit
+    units = [{"policy": {"kind": "scripted", "name": "mode3",
+                         "kwargs": {"n_star": ns[j:j + per].tolist(), "k_f": kf[j:j + per].tolist()}},
+              "config": cfg, "seeds": [seed] * len(ns[j:j + per]), "first": j} for j in range(0, len(ns), per)]
+    got = {u["first"]: r for u, r in _progress_map(backend, rollout_unit, units, "pareto", progress)}
+    data = {"n_star": ns, "k_f": kf, **{k: np.concatenate([got[j][k] for j in sorted(got)]) for k in KEYS}}
     run.save_npz("pareto/data.npz", meta, **data)
     return data
 
@@ -223,7 +205,7 @@ def _checks(mc: dict, mean: dict, sd: dict, tests: list, shear_change: dict) -> 
 
 
 # ----------------------------------------------------------------------------------------- figures
-def _figures(run: _Run, t4: dict, mc: dict, pareto: dict, shear: dict, front: np.ndarray) -> list[str]:
+def _figures(run: ResultsDir, t4: dict, mc: dict, pareto: dict, shear: dict, front: np.ndarray) -> list[str]:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -295,7 +277,7 @@ def _figures(run: _Run, t4: dict, mc: dict, pareto: dict, shear: dict, front: np
     return made
 
 
-def _learned_stage(run: _Run, quick: bool, progress: bool, trials: int | None = None) -> str:
+def _learned_stage(run: ResultsDir, quick: bool, progress: bool, trials: int | None = None, backend=None) -> str:
     """The shipped learned recipes against the paper's controllers on the evaluation suite (``magnav
     benchmark``: held-out tasks included); '' if none is shipped, a note if SB3 is missing."""
     from .benchmark import benchmark, shipped_recipes, summary_table
@@ -312,7 +294,8 @@ def _learned_stage(run: _Run, quick: bool, progress: bool, trials: int | None = 
             import shutil
 
             shutil.rmtree(folder)
-        benchmark(quick=quick, trials=trials if quick else None, out=folder, progress=progress, quiet=True)
+        benchmark(quick=quick, trials=trials if quick else None, out=folder, progress=progress, quiet=True,
+                  backend=backend)
     return summary_table(json.loads((folder / "report.json").read_text()))
 
 
@@ -323,8 +306,21 @@ def latest_run(root: Path = Path("results")) -> Path | None:
 
 
 def reproduce(out: str | None = None, quick: bool = False, resume: bool = False, progress: bool = True,
-              trials: int | None = None, quiet: bool = False, _stop_after_chunks: int | None = None) -> Path:
-    """Regenerate Tables 2, 4, 5, 6 and Figures 6-10 into ``out`` (a new folder by default)."""
+              trials: int | None = None, quiet: bool = False, _stop_after_chunks: int | None = None,
+              backend: str = "local", address: str | None = None) -> Path:
+    """Regenerate Tables 2, 4, 5, 6 and Figures 6-10 into ``out`` (a new folder by default). ``backend``:
+    where the work units run (``execution.py``: "local" in this process, or "ray" on a cluster at
+    ``address`` or a local Ray instance); the results and files are the same either way."""
+    from .execution import make_backend
+
+    be = make_backend(backend, address)
+    try:
+        return _reproduce(out, quick, resume, progress, trials, quiet, _stop_after_chunks, be)
+    finally:
+        be.shutdown()
+
+
+def _reproduce(out, quick, resume, progress, trials, quiet, _stop_after_chunks, backend) -> Path:
     if resume:
         path = Path(out) if out else latest_run()
         if path is None or not path.is_dir():
@@ -349,18 +345,18 @@ def reproduce(out: str | None = None, quick: bool = False, resume: bool = False,
             raise FileExistsError(f"{path} exists and is not empty: pass --resume to continue it, or another "
                                   "--out")
         trials = trials or (24 if quick else 500)
-    run = _Run(path)
+    run = ResultsDir(path)
     chunk = min(trials, 100)
     if not run.has("settings.json"):
         run.text("settings.json", json.dumps({"quick": quick, "trials": trials, "seed": 7, "chunk": chunk,
                                               "versions": versions()}, indent=2))
         write_run_record(path, make_config(), {"monte_carlo_seed": 7, "trials_per_mode": trials,
                                                "trial_seeds": trial_seeds(7, trials)})
-    t4 = _table4(run, progress)
-    mc = _monte_carlo(run, "mc", {}, trials, 7, chunk, progress, _stop_after_chunks)
+    t4 = _table4(run, progress, backend)
+    mc = _monte_carlo(run, "mc", {}, trials, 7, chunk, progress, _stop_after_chunks, backend)
     shear = _monte_carlo(run, "shear", {"plant.fluid.shear_thinning": True}, trials, 7, chunk, progress,
-                         _stop_after_chunks)
-    pareto = _pareto(run, quick, progress)
+                         _stop_after_chunks, backend)
+    pareto = _pareto(run, quick, progress, backend)
 
     mean = {m: {k: float(np.mean(mc[m][k])) for k in KEYS} for m in MODES}
     sd = {m: {k: float(np.std(mc[m][k], ddof=1)) for k in KEYS} for m in MODES}
@@ -401,7 +397,7 @@ def reproduce(out: str | None = None, quick: bool = False, resume: bool = False,
            f"NMax = {pareto['NMax'][best] * 1e6:.3f} uN.",
            "The paper: the Pareto set concentrates at the lowest N*, and along it a stronger inner loop lowers "
            "Er at a modest NMax increase.", ""]
-    learned = _learned_stage(run, quick, progress, trials)
+    learned = _learned_stage(run, quick, progress, trials, backend)
     if learned:
         md += ["## The shipped learned controllers against the paper's on the evaluation suite "
                "(`magnav benchmark`; details in benchmark/report.md)", "", learned, ""]

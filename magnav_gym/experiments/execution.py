@@ -1,0 +1,105 @@
+"""One execution layer for everything that fans out: Monte Carlo chunks, benchmark cells, sweeps, training
+seeds. ``backend.map(fn, units)`` yields ``(unit, result)`` as units finish.
+
+* ``LocalBackend`` (default, no extra dependency): runs the units one after the other in this process.
+  The plant is already batched (a chunk of trials is one vectorised call), so a process pool would add
+  little on a few cores.
+* ``RayBackend``: each unit is a Ray task (``ray.remote``) on a running cluster (``address="auto"``,
+  ``"ray://host:10001"`` or ``"host:port"``) or, with no address, a local Ray instance on this machine's
+  CPUs. A task whose worker dies is retried by Ray (``max_retries``); the driver collects each unit's
+  result exactly once, keyed by the unit.
+
+Contract for unit functions (what makes both backends give the same numbers): a unit is a small picklable
+description (a dict of plain data: task config, policy name or path, trial seeds); the function is a
+top-level function of this package, pure, and returns plain arrays. Only the driver writes files, so
+resume works the same on every backend. Per-trial results do not depend on how trials are cut into
+units (tested), so a campaign on Ray equals the local one bit for bit.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Iterable, Iterator
+from typing import Any
+
+from ..params import UserInputError
+
+BACKENDS = ("local", "ray")
+
+
+class LocalBackend:
+    name = "local"
+
+    def map(self, fn: Callable[[Any], Any], units: Iterable[Any]) -> Iterator[tuple[Any, Any]]:
+        for u in units:
+            yield u, fn(u)
+
+    def shutdown(self) -> None:
+        pass
+
+
+class RayBackend:
+    """Units as Ray tasks. ``num_cpus`` per task (1: one unit per CPU)."""
+
+    name = "ray"
+
+    def __init__(self, address: str | None = None, num_cpus: int | None = None, max_retries: int = 3,
+                 cpus_per_task: float = 1.0):
+        try:
+            import ray
+        except ImportError:
+            raise UserInputError("--backend ray needs Ray: pip install 'magnav-gym[ray]' (or pip install "
+                                 "'ray[tune]'), on the driver and on every worker node") from None
+        self._ray = ray
+        self._owned = False
+        if not ray.is_initialized():
+            kw: dict[str, Any] = {"ignore_reinit_error": True, "include_dashboard": False, "log_to_driver": False,
+                                  "configure_logging": False}
+            if address:
+                kw["address"] = address
+            elif num_cpus:
+                kw["num_cpus"] = int(num_cpus)
+            # workers must find the same package: pass this process's import path (a no-op when installed)
+            kw["runtime_env"] = {"env_vars": {"PYTHONPATH": os.pathsep.join(_package_path())}}
+            try:
+                ray.init(**kw)
+            except (ConnectionError, RuntimeError, ValueError) as exc:
+                raise UserInputError(f"--backend ray: cannot reach a Ray cluster at {address!r} ({exc}); start one "
+                                     "with `ray start --head` or drop --address for a local Ray instance") from None
+            self._owned = True
+        self.max_retries = int(max_retries)
+        self.cpus_per_task = float(cpus_per_task)
+
+    def map(self, fn: Callable[[Any], Any], units: Iterable[Any]) -> Iterator[tuple[Any, Any]]:
+        ray = self._ray
+        remote = ray.remote(num_cpus=self.cpus_per_task, max_retries=self.max_retries)(fn)
+        pending = {}
+        for u in units:
+            pending[remote.remote(u)] = u
+        while pending:
+            done, _ = ray.wait(list(pending), num_returns=1)
+            for ref in done:
+                unit = pending.pop(ref)
+                yield unit, ray.get(ref)
+
+    def shutdown(self) -> None:
+        if self._owned and self._ray.is_initialized():
+            self._ray.shutdown()
+
+
+def _package_path() -> list[str]:
+    """The folder that holds ``magnav_gym`` (for workers of a local Ray instance started from a checkout)."""
+    import magnav_gym
+
+    here = os.path.dirname(os.path.dirname(os.path.abspath(magnav_gym.__file__)))
+    return [here] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]
+
+
+def make_backend(name: str = "local", address: str | None = None, num_cpus: int | None = None):
+    if name not in BACKENDS:
+        raise UserInputError(f"--backend {name!r}: one of {BACKENDS}")
+    if name == "local":
+        if address:
+            raise UserInputError("--address needs --backend ray")
+        return LocalBackend()
+    return RayBackend(address=address, num_cpus=num_cpus)
