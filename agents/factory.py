@@ -222,22 +222,31 @@ def load_agent(path: str | Path, config=None, *, allow_pickle: bool = False) -> 
         from magnav_gym.experiments.benchmark import learned_interface
 
         config = learned_interface(path)
-    model = WeightsPolicy(path, ObservationLayout(config.observation).space(), action_space())
+    return _with_statistics(WeightsPolicy(path, ObservationLayout(config.observation).space(), action_space()),
+                            path, allow_pickle=False)
+
+
+def _with_statistics(model, path: Path, allow_pickle: bool) -> NormalizedPolicy:
+    """The model with the observation statistics saved beside it: JSON, or (only with allow_pickle) a pickle."""
     norm = vecnormalize_path(path, ".json")
     if norm is not None:
         stats, clip, eps = load_normalization(norm)
         return NormalizedPolicy(model, stats, clip, eps)
     pkl = vecnormalize_path(path, ".pkl")
-    if pkl is not None:
+    if pkl is None:
+        return NormalizedPolicy(model)
+    if not allow_pickle:
         raise UnsafeFileError(f"{pkl} holds the observation statistics as a pickle, which can run code when "
                               f"loaded; if you trust it, convert it once with `python -m magnav_agents.factory {pkl}` "
                               "(writes vecnormalize.json beside it), or pass --allow-pickle")
-    return NormalizedPolicy(model)
+    import pickle
+
+    with open(pkl, "rb") as fh:
+        vn = pickle.load(fh)  # noqa: S301 - the caller opted in (allow_pickle)
+    return NormalizedPolicy(model, vn.obs_rms if vn.norm_obs else None, vn.clip_obs, vn.epsilon)
 
 
 def _load_pickled(path: Path) -> NormalizedPolicy:
-    import pickle
-
     from stable_baselines3 import PPO, SAC
 
     errors = []
@@ -250,16 +259,7 @@ def _load_pickled(path: Path) -> NormalizedPolicy:
             errors.append(f"{cls.__name__}: {exc}")
     if model is None:
         raise UserInputError(f"{path} is not a PPO or SAC model: " + "; ".join(errors))
-    norm = vecnormalize_path(path, ".json")
-    if norm is not None:
-        stats, clip, eps = load_normalization(norm)
-        return NormalizedPolicy(model, stats, clip, eps)
-    pkl = vecnormalize_path(path, ".pkl")
-    if pkl is not None:
-        with open(pkl, "rb") as fh:
-            vn = pickle.load(fh)  # noqa: S301 - the caller opted in (allow_pickle)
-        return NormalizedPolicy(model, vn.obs_rms if vn.norm_obs else None, vn.clip_obs, vn.epsilon)
-    return NormalizedPolicy(model)
+    return _with_statistics(model, path, allow_pickle=True)
 
 
 def convert_pickle(pkl: str | Path) -> Path:

@@ -8,8 +8,8 @@ command line), ``train.json`` (timing) and ``curve.csv`` (training-time evaluati
 The shipped seed is the median one, chosen before any benchmark is run and on the training distribution
 only: each seed runs 100 episodes of its own training env on seeds that neither training (12345) nor the
 benchmark (7) use, scored by the mean reward per step without the action-rate term,
--(Er / e_s)^2 - w_N (N_rms / N_s)^2; the seed with the median score is copied to the top of the folder
-(what ``--policy NAME`` loads). ``recipe.json`` records every seed, its score and the choice.
+-(Er / e_s)^2 - w_N (N_rms / N_s)^2; the seed with the median score is the shipped one (what ``--policy
+NAME`` loads). ``recipe.json`` records every seed, its score and the choice.
 """
 
 from __future__ import annotations
@@ -63,8 +63,6 @@ def ship(run_dir: str | Path, name: str, dest: str | Path | None = None) -> Path
         print(f"seed {s}: selection score {scores[s]:.4f}")
     order = sorted(scores, key=lambda k: scores[k])
     median = order[(len(order) - 1) // 2]  # the lower median for an even count
-    for f in FILES + ("env.yaml",):
-        shutil.copy2(root / "seeds" / f"seed{median}" / f, root / f)
     out = {"name": name, "algo": rec["algo"], "seeds": rec["seeds"], "shipped_seed": median,
            "selection": {"rule": "median of the seeds' selection scores (agents/ship.py)",
                          "episodes": SELECTION_EPISODES, "trial_seed": SELECTION_SEED,

@@ -12,30 +12,9 @@ pytest.importorskip("stable_baselines3")
 from magnav_agents.factory import load_agent, make_vec_env  # noqa: E402
 from magnav_agents.train import load_hyperparams, train  # noqa: E402
 from magnav_gym.config import ConfigError  # noqa: E402
+from tiny_configs import PPO_YAML, SAC_YAML  # noqa: E402
 
 SHORT = {"scenario.horizon": 1.0}
-PPO_YAML = """MagNav-v0:
-  n_envs: 2
-  n_timesteps: 256
-  policy: MlpPolicy
-  normalize: true
-  n_steps: 64
-  batch_size: 32
-  n_epochs: 1
-  policy_kwargs:
-    net_arch: [16, 16]
-"""
-SAC_YAML = """MagNav-v0:
-  n_envs: 2
-  n_timesteps: 300
-  policy: MlpPolicy
-  normalize: true
-  learning_starts: 100
-  batch_size: 32
-  buffer_size: 1000
-  policy_kwargs:
-    net_arch: [16, 16]
-"""
 
 
 @pytest.fixture()

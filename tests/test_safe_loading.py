@@ -10,23 +10,13 @@ import zipfile
 
 import numpy as np
 import pytest
+from tiny_configs import PPO_YAML
 
 pytest.importorskip("stable_baselines3")
 
 from magnav_agents.factory import UnsafeFileError, load_agent  # noqa: E402
 from magnav_agents.train import train  # noqa: E402
 
-PPO_YAML = """MagNav-v0:
-  n_envs: 2
-  n_timesteps: 128
-  policy: MlpPolicy
-  normalize: true
-  n_steps: 64
-  batch_size: 32
-  n_epochs: 1
-  policy_kwargs:
-    net_arch: [16, 16]
-"""
 
 
 class _Payload:

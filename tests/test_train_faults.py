@@ -8,6 +8,7 @@ import json
 import zipfile
 
 import pytest
+from tiny_configs import PPO_YAML
 
 pytest.importorskip("stable_baselines3")
 
@@ -15,16 +16,6 @@ import magnav_agents.train as T  # noqa: E402
 from magnav_gym.config import ConfigError  # noqa: E402
 
 SHORT = {"scenario.horizon": 1.0}
-PPO_YAML = """MagNav-v0:
-  n_envs: 2
-  policy: MlpPolicy
-  normalize: true
-  n_steps: 64
-  batch_size: 32
-  n_epochs: 1
-  policy_kwargs:
-    net_arch: [8, 8]
-"""
 
 
 @pytest.fixture()
