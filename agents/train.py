@@ -345,17 +345,20 @@ def train(algo: str, *, timesteps: int | None = None, seed: int = 0, out: str | 
     lagrangian = None
     callbacks_extra = []
     if lag_cfg is not None:
-        from .lagrangian import LagrangianCallback, LagrangianParams, last_lambda
+        import dataclasses
 
+        from .lagrangian import LagrangianCallback, LagrangianParams, last_state
+
+        keys = ", ".join(f.name for f in dataclasses.fields(LagrangianParams))
         if not isinstance(lag_cfg, dict):
-            raise ConfigError(f"lagrangian: expected a mapping {{budget, lr, init}}, got {lag_cfg!r}")
+            raise ConfigError(f"lagrangian: expected a mapping {{{keys}}}, got {lag_cfg!r}")
         try:
-            lagrangian = LagrangianParams(**lag_cfg)
-        except TypeError as exc:
-            raise ConfigError(f"lagrangian: {exc} (keys: budget, lr, init)") from None
+            lagrangian = LagrangianParams(**{k: float(v) for k, v in lag_cfg.items()})
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"lagrangian: {exc} (keys: {keys}; numbers)") from None
         lagrangian.validate()
-        if ck is not None and last_lambda(outdir) is not None:
-            lagrangian = LagrangianParams(lagrangian.budget, lagrangian.lr, last_lambda(outdir))
+        if ck is not None and last_state(outdir) is not None:  # the integral carries on; lambda follows it
+            lagrangian = dataclasses.replace(lagrangian, init=last_state(outdir)[1])
         callbacks_extra.append(LagrangianCallback(outdir))
     if ck is not None:
         steps, norm = _readable_checkpoint(ck, bool(normalize))

@@ -167,6 +167,14 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--no-sweep", action="store_true", help="skip the mode-3 tuning sweep of the Er-NMax figure")
     b.add_argument("--suite", default=None, help="suite file (default: the shipped configs/benchmark.yaml)")
     b.add_argument("--out", default=None, help="output folder (default: a new results/benchmark-<time>)")
+    cs = sub.add_parser("constrained", help="the constrained task MagNav-LowLoad-v0: controllers against mode 3 "
+                        "at the episode cost budget")
+    cs.add_argument("--trials", type=int, default=500, help="trials")
+    cs.add_argument("--seed", type=int, default=7, help="Monte Carlo seed of the trial seeds")
+    cs.add_argument("--quick", action="store_true", help="a coarse mode-3 tuning sweep (for a first look)")
+    cs.add_argument("--learned", action="append", default=None, metavar="NAME=PATH",
+                    help="a learned recipe, as for benchmark (default: the shipped recipes)")
+    cs.add_argument("--out", default=None, help="output folder (default: a new results/constrained-<time>)")
     tn = sub.add_parser("tune", help="hyperparameter search with Ray Tune (Optuna search, ASHA early stopping)")
     tn.add_argument("--algo", required=True, choices=["ppo", "sac"], help="Stable-Baselines3 algorithm")
     tn.add_argument("--space", default=None, help="search-space file (default configs/tune/<algo>.yaml)")
@@ -175,7 +183,7 @@ def main(argv: list[str] | None = None) -> int:
     tn.add_argument("--eval-every", type=int, default=50_000, help="env steps between the reported evaluations")
     tn.add_argument("--out", default=None, help="output folder (default: a new results/tune-<algo>-<time>)")
     tn.add_argument("--address", default=None, help="Ray cluster address (default: a local Ray instance)")
-    for sp in (rp, t, e, c, b):
+    for sp in (rp, t, e, c, b, cs):
         sp.add_argument("--backend", default="local", choices=["local", "ray"],
                         help="where the work units run: this process, or Ray (a cluster at --address, or a "
                              "local Ray instance)")
@@ -254,14 +262,7 @@ def main(argv: list[str] | None = None) -> int:
         elif args.cmd == "benchmark":
             from magnav_gym.experiments.benchmark import benchmark
 
-            learned = None
-            if args.learned:
-                learned = {}
-                for item in args.learned:
-                    name, sep, path = item.partition("=")
-                    if not sep or not name or not path:
-                        raise UserInputError(f"--learned {item!r}: use NAME=PATH")
-                    learned[name] = path
+            learned = _learned_arg(args.learned)
             if args.trials is not None and not 2 <= args.trials <= 100_000:
                 raise UserInputError(f"--trials {args.trials}: need 2..100000")
             from magnav_gym.experiments.execution import make_backend
@@ -271,6 +272,16 @@ def main(argv: list[str] | None = None) -> int:
                 benchmark(learned, suite=args.suite, tasks=args.tasks.split(",") if args.tasks else None,
                           trials=args.trials, quick=args.quick, out=args.out, sweep=not args.no_sweep, backend=be,
                           resume=args.resume)
+            finally:
+                be.shutdown()
+        elif args.cmd == "constrained":
+            from magnav_gym.experiments.constrained import constrained
+            from magnav_gym.experiments.execution import make_backend
+
+            learned = _learned_arg(args.learned)
+            be = make_backend(args.backend, args.address)
+            try:
+                constrained(learned, trials=args.trials, seed=args.seed, quick=args.quick, out=args.out, backend=be)
             finally:
                 be.shutdown()
         elif args.cmd == "tune":
@@ -289,6 +300,21 @@ def main(argv: list[str] | None = None) -> int:
         print(f"magnav: {exc or 'interrupted'}", file=sys.stderr)
         return 130
     return 0
+
+
+def _learned_arg(items) -> dict | None:
+    """--learned NAME=PATH (repeatable) as {name: path}; None: the shipped recipes."""
+    from magnav_gym.params import UserInputError
+
+    if not items:
+        return None
+    learned = {}
+    for item in items:
+        name, sep, path = item.partition("=")
+        if not sep or not name or not path:
+            raise UserInputError(f"--learned {item!r}: use NAME=PATH")
+        learned[name] = path
+    return learned
 
 
 if __name__ == "__main__":

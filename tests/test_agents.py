@@ -126,11 +126,12 @@ def test_compare_writes_tables_and_boxplots(tmp_path):
 
     out = compare(("mode1", "mode3", "ppo"), trials=3, seed=7, out=str(tmp_path / "cmp"), progress=False,
                   quiet=True)
-    text = (out / "compare.md").read_text()
-    for part in ("Table 4 setting", "monte carlo", "robustness", "Kruskal-Wallis", "mode3 vs ppo", "paper mode1"):
+    text = (out / "report.md").read_text()
+    for part in ("## table4 (train)", "## monte_carlo (train)", "## robustness (test)", "Kruskal-Wallis",
+                 "mode3 vs ppo", "| ppo | table4 |"):
         assert part in text
-    assert (out / "monte_carlo_boxplots.png").stat().st_size > 1000
-    assert (out / "robustness.npz").is_file() and (out / "run.yaml").is_file()
+    assert "bench" not in text.split("## Tasks")[1].split("## Summary")[0]  # only compare's three tasks
+    assert (out / "results.csv").is_file() and (out / "run.yaml").is_file() and (out / "er_nmax.png").is_file()
 
 
 def test_learned_policy_refuses_a_mismatched_action_mapping(tmp_path):
@@ -138,7 +139,7 @@ def test_learned_policy_refuses_a_mismatched_action_mapping(tmp_path):
     from magnav_gym.experiments.evaluate import load_policy, shipped_policies
 
     with pytest.raises(ValueError, match="trained with action"):
-        load_policy(str(shipped_policies()["ppo-baseline"]), make_config(overrides={"action.mode": "incremental"}))
+        load_policy(str(shipped_policies()["ppo"]), make_config(overrides={"action.mode": "absolute"}))
 
 
 def test_ppo_lagrangian_raises_the_multiplier_when_the_cost_exceeds_the_budget(tmp_path):
@@ -159,16 +160,31 @@ def test_ppo_lagrangian_raises_the_multiplier_when_the_cost_exceeds_the_budget(t
     venv.finished_costs = [3.0, 5.0]
     assert venv.update() == 4.0 and venv.lam == pytest.approx(2.0 + 0.5 * (4.0 - 1.0))
     venv.finished_costs = [0.0]
-    venv.lam = 0.2
+    venv.lam = venv.integral = 0.2
     venv.update()
     assert venv.lam == 0.0  # projected onto lambda >= 0
+    # the PID form with a clipped error (agents/lagrangian.py)
+    pid = LagrangianReward(MagNavSB3VecEnv(2, overrides=SHORT, seed=0),
+                           LagrangianParams(budget=1.0, lr=0.1, kp=0.5, kd=0.2, error_clip=5.0))
+    pid.finished_costs = [101.0]  # e = 100, clipped to 5
+    pid.update()
+    assert pid.integral == pytest.approx(0.5) and pid.lam == pytest.approx(0.5 + 2.5)
+    pid.finished_costs = [3.0]  # e = 2, J_c fell: no D term
+    pid.update()
+    assert pid.integral == pytest.approx(0.7) and pid.lam == pytest.approx(0.7 + 1.0)
+    pid.finished_costs = [4.0]  # e = 3, J_c rose by 1
+    pid.update()
+    assert pid.lam == pytest.approx(1.0 + 1.5 + 0.2)
+    pid.finished_costs = [0.0]  # e = -1: the proportional term releases at once
+    pid.update()
+    assert pid.integral == pytest.approx(0.9) and pid.lam == pytest.approx(0.4)
     # through magnav train: lagrangian.csv with a growing multiplier (mode-1-like loads exceed 1 uN)
     conf = tmp_path / "lag.yaml"
     conf.write_text(PPO_YAML + "  lagrangian:\n    budget: 0.0\n    lr: 0.01\n")
     out = train("ppo", config=conf, out=tmp_path / "lag", env_overrides={**SHORT, "reward.normal_limit": 1e-6},
                 eval_every=0, progress=False, quiet=True)
     rows = (out / "lagrangian.csv").read_text().splitlines()
-    assert rows[0] == "step,lambda,episode_cost,budget" and len(rows) >= 3
+    assert rows[0] == "step,lambda,episode_cost,budget,integral" and len(rows) >= 3
     lams = [float(r.split(",")[1]) for r in rows[1:]]
     assert lams[-1] > lams[0] >= 0.0
     assert json.loads((out / "train.json").read_text())["hyperparameters"]["lagrangian"]["budget"] == 0.0

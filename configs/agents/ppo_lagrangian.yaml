@@ -19,7 +19,10 @@ MagNav-v0:
   policy_kwargs:
     net_arch: [128, 128]
     log_std_init: -1.0
-  lagrangian:
+  lagrangian:     # the PID multiplier of agents/lagrangian.py
     budget: 1.0   # episode cost budget of MagNav-LowLoad-v0 (registration.COST_BUDGETS)
-    lr: 0.02
+    lr: 0.02      # k_I
+    kp: 0.1       # k_P
+    kd: 0.0
+    error_clip: 5.0
     init: 0.0

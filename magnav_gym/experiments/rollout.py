@@ -31,6 +31,7 @@ class Rollout:
     perturbations: list[dict]
     terminated: np.ndarray
     traces: dict[str, np.ndarray] = field(default_factory=dict)
+    cost: np.ndarray | None = None  # episode safety cost: the sum of info["cost"] over the episode's steps
 
 
 MAX_BATCH = 4096  # trials per vector env: larger campaigns run in batches of this size (bounded memory)
@@ -50,7 +51,8 @@ def rollout(policy, config: EnvConfig | dict | str | None, seeds: list[int], *, 
             pad = lambda a: np.concatenate([a, np.full((steps - a.shape[0],) + a.shape[1:], np.nan)])  # noqa: E731
             tr = {k: np.concatenate([pad(p.traces[k]) for p in parts], axis=1) for k in parts[0].traces}
         return Rollout({k: np.concatenate([p.metrics[k] for p in parts]) for k in KEYS}, list(seeds),
-                       [d for p in parts for d in p.perturbations], np.concatenate([p.terminated for p in parts]), tr)
+                       [d for p in parts for d in p.perturbations], np.concatenate([p.terminated for p in parts]), tr,
+                       np.concatenate([p.cost for p in parts]))
     return _rollout(policy, cfg, list(seeds), record, progress, desc)
 
 
@@ -65,12 +67,14 @@ def _rollout(policy, cfg: EnvConfig, seeds: list[int], record: bool, progress: b
     done = np.zeros(n, dtype=bool)
     term_flag = np.zeros(n, dtype=bool)
     out = {k: np.full(n, np.nan) for k in KEYS}
+    cost = np.zeros(n)
     traces: dict[str, list] = {k: [] for k in ("t", "x_ref", "x", "x_m", "theta_m", "N", "x_cam", "regime")}
     bar = _progress(venv.core.max_frames, desc) if progress else None
     while not done.all():
         actions, state = policy.predict(obs, state=state, episode_start=start, deterministic=True)
         start[:] = False
         obs, _, term, trunc, info = venv.step(actions)
+        cost += np.where(done, 0.0, info["cost"])  # this step counts for an env that ends at it
         if record:
             s = info["state"]
             for k, v in (("t", s[:, P.S_T]), ("x_ref", info["x_ref"]), ("x", s[:, P.S_X]),
@@ -88,7 +92,7 @@ def _rollout(policy, cfg: EnvConfig, seeds: list[int], record: bool, progress: b
     if bar is not None:
         bar.close()
     tr = {k: np.stack(v) for k, v in traces.items()} if record else {}
-    return Rollout(out, list(seeds), perts, term_flag, tr)
+    return Rollout(out, list(seeds), perts, term_flag, tr, cost)
 
 
 def _progress(total: int, desc: str):

@@ -38,6 +38,7 @@ def rollout_unit(unit: dict) -> dict:
     r = rollout(make_unit_policy(unit["policy"], cfg), cfg, list(unit["seeds"]), record=bool(unit.get("record")))
     out = {k: np.asarray(r.metrics[k], dtype=float) for k in KEYS}
     out["terminated"] = np.asarray(r.terminated, dtype=bool)
+    out["cost"] = np.asarray(r.cost, dtype=float)
     out["seeds"] = np.asarray(r.seeds, dtype=np.int64)
     out["perturbations"] = list(r.perturbations)
     if unit.get("record"):
