@@ -19,8 +19,8 @@ def run_episode(scenario: str = "mc", seed: int = 0, seconds: float | None = Non
 
     import magnav_gym  # noqa: F401
     from magnav_gym.config import write_run_record
-    from magnav_gym.fileio import atomic_write_text
     from magnav_gym.controllers import Mode1
+    from magnav_gym.fileio import atomic_write_text
     from magnav_gym.physics import plant as P
 
     overrides = {"scenario.horizon": seconds} if seconds else None
@@ -175,6 +175,13 @@ def main(argv: list[str] | None = None) -> int:
     cs.add_argument("--learned", action="append", default=None, metavar="NAME=PATH",
                     help="a learned recipe, as for benchmark (default: the shipped recipes)")
     cs.add_argument("--out", default=None, help="output folder (default: a new results/constrained-<time>)")
+    cal = sub.add_parser("calibrate", help="fit the plant's uncertain parameters to a recorded run (log format: "
+                         "magnav_gym.experiments.calibrate)")
+    cal.add_argument("spec", nargs="?", default=None,
+                     help="calibration spec YAML (free parameters, bounds, log); e.g. configs/calibration/example.yaml")
+    cal.add_argument("--out", default=None, help="output folder (default: a new results/calibrate-<time>)")
+    cal.add_argument("--example", default=None, metavar="CSV",
+                     help="instead: write a synthetic example log (and its hidden parameters beside it) to CSV")
     tn = sub.add_parser("tune", help="hyperparameter search with Ray Tune (Optuna search, ASHA early stopping)")
     tn.add_argument("--algo", required=True, choices=["ppo", "sac"], help="Stable-Baselines3 algorithm")
     tn.add_argument("--space", default=None, help="search-space file (default configs/tune/<algo>.yaml)")
@@ -284,6 +291,16 @@ def main(argv: list[str] | None = None) -> int:
                 constrained(learned, trials=args.trials, seed=args.seed, quick=args.quick, out=args.out, backend=be)
             finally:
                 be.shutdown()
+        elif args.cmd == "calibrate":
+            from magnav_gym.experiments import calibrate as C
+
+            if args.example:
+                print(f"wrote {C.make_example_log(args.example)} (hidden parameters beside it)")
+            elif args.spec is None:
+                raise UserInputError("calibrate: give a spec file (e.g. the shipped example: magnav calibrate "
+                                     f"{C.example_spec()}), or --example CSV to write a synthetic log")
+            else:
+                C.calibrate(C.find_spec(args.spec), out=args.out)
         elif args.cmd == "tune":
             from magnav_agents.tune import tune_hyperparameters
 

@@ -1,0 +1,102 @@
+"""``magnav calibrate``: the log format, the replay, and recovery of hidden parameters from a synthetic log."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from magnav_gym.experiments import calibrate as C
+from magnav_gym.params import UserInputError
+
+
+@pytest.fixture(scope="module")
+def example(tmp_path_factory):
+    """A fresh synthetic bench log (as shipped, regenerated here) and the fit of the shipped spec to it."""
+    d = tmp_path_factory.mktemp("cal")
+    log = C.make_example_log(d / "example_log.csv")
+    spec = d / "spec.yaml"
+    spec.write_text(C.example_spec().read_text().replace("log: example_log.csv", f"log: {log}"))
+    out = C.calibrate(spec, out=d / "fit", quiet=True, progress=False)
+    return log, out
+
+
+def test_the_replay_of_the_true_parameters_reproduces_the_log_exactly():
+    log = C.read_log(C.example_spec().parent / "example_log.csv")
+    hidden = C.EXAMPLE_HIDDEN
+    spec = C.load_spec(C.example_spec())
+    names = [k for k in hidden if k != "sensor.latency_frames"] + [C.X0]
+    sim = C.replay(C.base_plant(spec), names, np.array([[hidden[k] for k in names[:-1]] + [0.0]]), log)
+    r = C.residuals(sim, log, hidden["sensor.latency_frames"], np.array([5e-5, 1e-5, 1e-3]))
+    assert np.all(r[0, log.frames:] == 0.0)  # encoders: the same plant step as the env, bit for bit
+    assert 0.8 < np.mean(r[0, :log.frames] ** 2) < 1.2  # the camera: only its noise (sigma 5e-5 m) is left
+
+
+def test_hidden_parameters_are_recovered_and_the_blind_one_is_reported(example):
+    log, out = example
+    rep = json.loads((out / "calibration.json").read_text())
+    p = rep["parameters"]
+    hidden = C.EXAMPLE_HIDDEN
+    assert rep["latency"]["value"] == hidden["sensor.latency_frames"] and rep["latency"]["identified"] == "yes"
+    for k in ("contact.rolling_k0", "drive.coupling", "fluid.drag_coefficient"):
+        err = abs(p[k]["value"] / hidden[k] - 1.0)
+        # within 5 %, or within 3 standard deviations where the data's own precision is coarser than that
+        assert p[k]["identified"] == "yes" and err < max(0.05, 3 * p[k]["rel_std"]), (k, p[k], err)
+    # Profile P's MO rolls and never slides: k_frD does not act, and the fit must say so
+    assert p["contact.dynamic_friction"]["identified"] == "no" and p["contact.dynamic_friction"]["std"] is None
+    assert 0.5 < rep["chi2_per_dof"] < 1.5 or rep["residual_rms"]["x_cam"] < 1.2 * 5e-5
+    for f in ("report.md", "residuals.csv", "fit.png", "calibrated.yaml", "run.yaml"):
+        assert (out / f).stat().st_size > 100
+
+
+def test_the_calibrated_config_is_an_env_config(example):
+    import gymnasium as gym
+
+    _, out = example
+    env = gym.make("MagNav-v0", config=str(out / "calibrated.yaml"))
+    env.reset(seed=0)
+    plant = env.unwrapped.config.plant
+    rep = json.loads((out / "calibration.json").read_text())
+    assert plant.contact.rolling_k0 == pytest.approx(rep["parameters"]["contact.rolling_k0"]["value"])
+    assert plant.sensor.latency_frames == rep["latency"]["value"]
+
+
+@pytest.mark.parametrize("text, match", [
+    ("base: tasks/bench.yaml\nlog: x.csv\nfree: []\n", "no free parameters"),
+    ("base: tasks/bench.yaml\nlog: x.csv\nfree:\n  - {param: contact.nosuch, lower: 0, upper: 1}\n", "not a plant field"),
+    ("base: tasks/bench.yaml\nlog: x.csv\nfree:\n  - {param: contact.rolling_k0, lower: 2, upper: 1}\n", "lower < upper"),
+    ("base: tasks/bench.yaml\nlog: x.csv\nfree:\n  - {param: contact.dynamic_friction, lower: 0.1, upper: 0.4}\n",
+     "not a valid plant"),
+    ("base: tasks/bench.yaml\nlog: x.csv\nfrees: []\n", "unknown key"),
+])
+def test_bad_specs_are_refused_with_the_reason(tmp_path, text, match):
+    from magnav_gym.config import ConfigError
+
+    f = tmp_path / "s.yaml"
+    f.write_text(text)
+    with pytest.raises((ConfigError, UserInputError), match=match):
+        C.load_spec(f)
+
+
+def test_bad_logs_are_refused_with_the_reason(tmp_path):
+    good = (C.example_spec().parent / "example_log.csv").read_text().splitlines()
+    cases = {"missing": [good[1].replace("theta_cmd", "theta")] + good[2:5],
+             "nonfinite": good[1:3] + [good[3].replace(good[3].split(",")[1], "nan", 1)],
+             "time": good[1:3] + [good[2]]}
+    for name, lines in cases.items():
+        f = tmp_path / f"{name}.csv"
+        f.write_text("\n".join(lines) + "\n")
+        with pytest.raises(UserInputError, match={"missing": "missing", "nonfinite": "non-finite",
+                                                   "time": "camera period"}[name]):
+            C.read_log(f)
+    with pytest.raises(FileNotFoundError):
+        C.read_log(tmp_path / "nope.csv")
+    assert math.isfinite(C.read_log(C.example_spec().parent / "example_log.csv").t[-1])
+
+
+def test_cli_runs_the_shipped_example(tmp_path, capsys):
+    from magnav_gym.cli import main
+
+    assert main(["calibrate", "calibration/example.yaml", "--out", str(tmp_path / "c")]) == 0
+    assert "sensor.latency_frames | 2" in capsys.readouterr().out
+    assert main(["calibrate"]) == 2 and "example.yaml" in capsys.readouterr().err
