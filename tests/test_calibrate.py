@@ -100,3 +100,37 @@ def test_cli_runs_the_shipped_example(tmp_path, capsys):
     assert main(["calibrate", "calibration/example.yaml", "--out", str(tmp_path / "c")]) == 0
     assert "sensor.latency_frames | 2" in capsys.readouterr().out
     assert main(["calibrate"]) == 2 and "example.yaml" in capsys.readouterr().err
+
+
+def test_target_metrics_fit_recovers_a_hidden_latency(tmp_path):
+    """Targets made by this simulator with a hidden 2-frame latency: the metrics fit finds 2 and matches them."""
+    import yaml
+
+    from magnav_gym.experiments.rollout import trial_seeds
+
+    spec0 = tmp_path / "spec.yaml"
+    targets = tmp_path / "targets.yaml"
+    targets.write_text(yaml.safe_dump({"tolerance": 0.15, "trial_seed": 3, "settings": {
+        "mc": {"config": "tasks/monte_carlo.yaml", "trials": 2, "targets": {"mode1": {}, "mode3": {}}}}}))
+    spec0.write_text(f"base: tasks/monte_carlo.yaml\ntargets: {targets}\nfree:\n"
+                     "  - {param: sensor.latency_frames, lower: 0, upper: 4}\n"
+                     "  - {param: sensor.processing_delay, lower: 0.0, upper: 0.03}\npopsize: 4\nmaxiter: 3\n")
+    spec = C.load_spec(spec0)
+    (setting,), _, seed = C.load_targets(spec)
+    hidden = {"sensor.latency_frames": 2, "sensor.processing_delay": 0.0}
+    tg = {}
+    for mode in ("mode1", "mode3"):
+        m = C.closed_loop_metrics(setting, mode, [hidden], trial_seeds(seed, 2))
+        tg[mode] = {k: float(m[k][0]) for k in ("Er", "ErMax", "NMax")}
+    targets.write_text(yaml.safe_dump({"tolerance": 0.15, "trial_seed": 3, "settings": {
+        "mc": {"config": "tasks/monte_carlo.yaml", "trials": 2, "targets": tg}}}))
+    out = C.calibrate(spec0, out=tmp_path / "fit", quiet=True, progress=False)
+    rep = json.loads((out / "calibration.json").read_text())
+    assert rep["fitted"]["sensor.latency_frames"] == 2
+    assert rep["within_tolerance"] == rep["n_cells"] == 6
+    prof = rep["latency_profile_chi2"]
+    assert min(prof, key=prof.get) == "2" and (out / "calibrated.yaml").is_file()
+    with pytest.raises(Exception, match="exactly one"):
+        bad = tmp_path / "bad.yaml"
+        bad.write_text(spec0.read_text() + "log: x.csv\n")
+        C.load_spec(bad)

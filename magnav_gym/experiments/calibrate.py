@@ -54,6 +54,7 @@ OPTIONAL_COLUMNS = ("x_ref",)
 UNIDENTIFIED_REL = 0.5
 TRADE_OFF_CORR = 0.95
 LATENCY_DCHI2 = 10.0
+LOST_PENALTY = 1e6  # added to a target fit's chi2 when a candidate loses an MO in any trial
 
 
 # ----------------------------------------------------------------------------------------------- the log
@@ -121,6 +122,7 @@ class FreeParam:
     lower: float
     upper: float
     start: float | None = None  # optional: a point for the optimiser's first population
+    log_scale: bool = False  # search log10 of the value (for parameters spanning decades, e.g. a bandwidth)
 
     @property
     def integer(self) -> bool:
@@ -130,8 +132,9 @@ class FreeParam:
 @dataclass(frozen=True)
 class CalibrationSpec:
     base: str  # env config (file or preset name) whose plant is calibrated; the fitted values go on it
-    log: str  # the recorded run (relative paths: to the spec file)
+    log: str | None  # the recorded run (relative paths: to the spec file) ...
     free: tuple[FreeParam, ...]
+    targets: str | None = None  # ... or a target-metrics file (``fit_metrics``); exactly one of the two
     noise: dict = field(default_factory=dict)  # x_cam / x_m / theta_m noise levels (default: base sensor, 1e-5 m, 1e-3 rad)
     popsize: int = 12
     maxiter: int = 40
@@ -139,7 +142,7 @@ class CalibrationSpec:
     path: Path | None = None
 
 
-SPEC_KEYS = {"base", "log", "free", "noise", "popsize", "maxiter", "seed"}
+SPEC_KEYS = {"base", "log", "targets", "free", "noise", "popsize", "maxiter", "seed"}
 
 
 def example_spec() -> Path:
@@ -169,16 +172,21 @@ def load_spec(path: str | Path) -> CalibrationSpec:
     unknown = set(raw) - SPEC_KEYS
     if unknown:
         raise ConfigError(f"{p}: unknown key(s) {sorted(unknown)}; valid: {sorted(SPEC_KEYS)}")
-    for k in ("base", "log", "free"):
+    for k in ("base", "free"):
         if k not in raw:
             raise ConfigError(f"{p}: '{k}' is required")
+    if ("log" in raw) == ("targets" in raw):
+        raise ConfigError(f"{p}: give exactly one of 'log' (a recorded run) and 'targets' (target metrics)")
     free = []
     for i, f in enumerate(raw["free"] or []):
-        if not isinstance(f, dict) or set(f) - {"param", "lower", "upper", "start"} or \
+        if not isinstance(f, dict) or set(f) - {"param", "lower", "upper", "start", "log_scale"} or \
                 not {"param", "lower", "upper"} <= set(f):
-            raise ConfigError(f"{p}: free[{i}] = {f!r}: a mapping with param, lower, upper (and optional start)")
+            raise ConfigError(f"{p}: free[{i}] = {f!r}: a mapping with param, lower, upper (optional start, "
+                              "log_scale)")
         fp = FreeParam(str(f["param"]), float(f["lower"]), float(f["upper"]),
-                       None if f.get("start") is None else float(f["start"]))
+                       None if f.get("start") is None else float(f["start"]), bool(f.get("log_scale", False)))
+        if fp.log_scale and not fp.lower > 0:
+            raise ConfigError(f"{p}: free[{i}] {fp.param}: log_scale needs lower > 0")
         if not (math.isfinite(fp.lower) and math.isfinite(fp.upper) and fp.lower < fp.upper):
             raise ConfigError(f"{p}: free[{i}] {fp.param}: need finite lower < upper")
         if fp.start is not None and not fp.lower <= fp.start <= fp.upper:
@@ -198,7 +206,8 @@ def load_spec(path: str | Path) -> CalibrationSpec:
         if not isinstance(v, int) or isinstance(v, bool) or v < lo:
             raise ConfigError(f"{p}: {k} = {v!r}: an integer >= {lo}")
         ints[k] = v
-    spec = CalibrationSpec(str(raw["base"]), str(raw["log"]), tuple(free), noise, path=p, **ints)
+    spec = CalibrationSpec(str(raw["base"]), None if raw.get("log") is None else str(raw["log"]), tuple(free),
+                           None if raw.get("targets") is None else str(raw["targets"]), noise, path=p, **ints)
     base_plant(spec)  # checks the parameter names and that the bounds make valid plants
     return spec
 
@@ -299,6 +308,10 @@ def calibrate(spec_path: str | Path, out: str | Path | None = None, *, quiet: bo
 
     t0 = time.perf_counter()
     spec = load_spec(spec_path)
+    if spec.targets is not None:
+        return fit_metrics(spec, out, quiet=quiet, progress=progress)
+    if any(f.log_scale for f in spec.free):
+        raise ConfigError(f"{spec.path}: log_scale is for target-metric fits; a log fit searches linear bounds")
     log = read_log(_resolve(spec, spec.log))
     cfg = base_config(spec)
     base = base_plant(spec)
@@ -337,7 +350,7 @@ def calibrate(spec_path: str | Path, out: str | Path | None = None, *, quiet: bo
         de_objective, list(zip(lo, hi)), vectorized=True, updating="deferred", popsize=spec.popsize,
         maxiter=spec.maxiter, seed=spec.seed, polish=False, tol=1e-8, init="latinhypercube",
         x0=np.array(starts) if all(s is not None for s in starts) else None,
-        callback=(lambda *a, **k: bar.update(1)) if bar is not None else None)
+        callback=_ticker(bar))
     if bar is not None:
         bar.close()
     profile = chi2_all_lat(sim_of(de.x))[0]
@@ -403,7 +416,9 @@ def calibrate(spec_path: str | Path, out: str | Path | None = None, *, quiet: bo
            "noise": dict(zip(("x_cam", "x_m", "theta_m"), sigma.tolist())), "parameters": params,
            "nuisance": nuisance,
            "latency": lat_info, "trade_offs": trade, "correlation": corr.tolist(), "chi2": chi2,
-           "chi2_per_dof": s2, "residual_rms": {k: float(np.sqrt(np.mean(v ** 2))) for k, v in
+           "chi2_per_dof": s2, "chi2_per_channel": {k: float(np.sum(v ** 2) / log.frames) for k, v in
+                                                    zip(("x_cam", "x_m", "theta_m"), np.split(r_fit, 3))},
+           "residual_rms": {k: float(np.sqrt(np.mean(v ** 2))) for k, v in
                                                 zip(("x_cam", "x_m", "theta_m"), np.split(r_fit * np.repeat(sigma, log.frames), 3))},
            "optimiser": {"de_generations": int(de.nit), "de_chi2": float(de.fun), "ls_status": int(ls.status),
                          "ls_nfev": int(ls.nfev), "replayed_plants": evals["replayed_plants"]},
@@ -475,8 +490,10 @@ def _report_md(rep: dict) -> str:
     x0 = rep["nuisance"][X0]
     md += ["", f"Nuisance: the MO's start position {x0['value'] * 1e3:.4f} ± {x0['std'] * 1e3:.4f} mm (fitted with the "
            "rest; the log has only a noisy camera sample of it)."]
-    md += ["", f"chi2 = {rep['chi2']:.1f} ({rep['chi2_per_dof']:.3f} per degree of freedom: about 1 when the "
-           "model and the noise levels fit). Residual RMS: " +
+    per = ", ".join(f"{k} {v:.3f}" for k, v in rep["chi2_per_channel"].items())
+    md += ["", f"chi2 = {rep['chi2']:.1f} ({rep['chi2_per_dof']:.3f} per degree of freedom; per frame and channel: "
+           f"{per}; about 1 where the model fits and the channel's noise level is right, far below 1 for a "
+           "channel noisier on paper than in the log). Residual RMS: " +
            ", ".join(f"{k} {v:.3g}" for k, v in rep["residual_rms"].items()) + "."]
     if rep["trade_offs"]:
         md += ["", "Parameters that trade off (|correlation| > 0.95): " +
@@ -509,6 +526,17 @@ def _figure(path: Path, log: RunLog, sim: dict, idx: np.ndarray) -> None:
     save_figure(fig, path)
 
 
+def _ticker(bar):
+    """A DE callback that advances the bar and returns None (a true return value would stop DE)."""
+    if bar is None:
+        return None
+
+    def tick(*_args, **_kw) -> None:
+        bar.update(1)
+
+    return tick
+
+
 def _bar(total: int, progress: bool):
     if not progress:
         return None
@@ -517,6 +545,209 @@ def _bar(total: int, progress: bool):
     except ImportError:
         return None
     return tqdm(total=total, desc="calibrate (DE generations)", leave=False)
+
+
+# ----------------------------------------------------------------------------------------- target metrics
+@dataclass(frozen=True)
+class Setting:
+    name: str
+    config: object  # EnvConfig of the setting (scenario, randomisation) on the spec's base plant
+    trials: int
+    targets: dict  # mode -> {metric: value (SI)}
+
+
+def load_targets(spec: CalibrationSpec) -> tuple[list[Setting], float, int]:
+    """The target-metrics file: ``tolerance`` (relative), ``trial_seed`` and ``settings`` (name -> config,
+    trials, targets per scripted mode and metric, SI units; null = not printed)."""
+    from ..controllers import POLICIES
+    from ..metrics import KEYS
+    from .benchmark import config_root
+
+    p = _resolve(spec, spec.targets)
+    if not p.is_file() and (config_root() / spec.targets).is_file():
+        p = config_root() / spec.targets
+    raw = load_yaml(p)
+    unknown = set(raw) - {"tolerance", "trial_seed", "settings"}
+    if unknown:
+        raise ConfigError(f"{p}: unknown key(s) {sorted(unknown)}; valid: tolerance, trial_seed, settings")
+    tol, seed = float(raw.get("tolerance", 0.15)), raw.get("trial_seed", 7)
+    if not tol > 0 or not isinstance(seed, int):
+        raise ConfigError(f"{p}: tolerance > 0 and an integer trial_seed needed")
+    out = []
+    for name, st in (raw.get("settings") or {}).items():
+        if not isinstance(st, dict) or set(st) - {"config", "trials", "targets"} or "targets" not in st:
+            raise ConfigError(f"{p}: settings.{name}: a mapping with config, trials, targets")
+        tg = {}
+        for mode, mets in st["targets"].items():
+            if mode not in POLICIES or not isinstance(mets, dict) or set(mets) - set(KEYS):
+                raise ConfigError(f"{p}: settings.{name}.targets.{mode}: a scripted mode with metrics of {KEYS}")
+            tg[mode] = {k: float(v) for k, v in mets.items() if v is not None}
+        cpath = config_root() / st.get("config", "tasks/monte_carlo.yaml")
+        base = base_config(spec)
+        cfg = dataclasses.replace(make_config(cpath), plant=base.plant)
+        trials = int(st.get("trials", 16))
+        if not 1 <= trials <= 1000:
+            raise ConfigError(f"{p}: settings.{name}.trials = {trials}: 1..1000")
+        out.append(Setting(str(name), cfg, trials, tg))
+    if not out:
+        raise ConfigError(f"{p}: no settings")
+    return out, tol, seed
+
+
+def _to_value(f: FreeParam, u: np.ndarray) -> np.ndarray:
+    return 10.0 ** u if f.log_scale else u
+
+
+def closed_loop_metrics(setting: Setting, mode: str, candidates: list[dict], seeds: list[int]) -> dict:
+    """Mean metrics of ``mode`` per candidate parameter set (a dict of plant values), every candidate on the
+    same trial seeds (plants of the setting's randomisation, references, noise), all in one vector env."""
+    from ..controllers import make_policy
+    from ..envs.vector_env import MagNavVectorEnv
+    from ..metrics import KEYS
+
+    n_c, n_t = len(candidates), len(seeds)
+    max_lat = max([int(c.get("sensor.latency_frames", 0)) for c in candidates] + [0])
+    cfg = make_config(setting.config, overrides={"plant.sensor.latency_frames": max_lat})  # sizes the buffer
+    venv = MagNavVectorEnv(n_c * n_t, cfg)
+    pol = make_policy(mode, cfg)
+    opts = dict(pol.reset_options() or {})
+    all_seeds = [s for _ in range(n_c) for s in seeds]
+    venv.reset(seed=all_seeds, options=opts)
+    sampled = [dict(venv.core.perturbation[i]) for i in range(n_c * n_t)]
+    for i in range(n_c * n_t):  # again with the same seeds: the same draws, plus the candidate's values
+        cand = candidates[i // n_t]
+        pert = {**sampled[i], "sensor.latency_frames": 0, **cand}
+        pert["sensor.latency_frames"] = int(pert["sensor.latency_frames"])
+        mask = np.zeros(n_c * n_t, dtype=bool)
+        mask[i] = True
+        obs, _ = venv.reset(seed=all_seeds, options={**opts, "reset_mask": mask, "perturbation": pert})
+    obs = venv._obs.copy()
+    out = {k: np.full(n_c * n_t, np.nan) for k in KEYS}
+    lost = np.zeros(n_c * n_t, dtype=bool)
+    done = np.zeros(n_c * n_t, dtype=bool)
+    state, start = None, np.ones(n_c * n_t, dtype=bool)
+    while not done.all():
+        a, state = pol.predict(obs, state=state, episode_start=start, deterministic=True)
+        start[:] = False
+        obs, _, term, trunc, info = venv.step(a)
+        ended = (term | trunc) & ~done
+        if ended.any():
+            for k in KEYS:
+                out[k][ended] = info["metrics"][k][ended]
+            lost[ended & term] = True
+            done |= ended
+    means = {k: np.nanmean(v.reshape(n_c, n_t), axis=1) for k, v in out.items()}
+    return means | {"lost": lost.reshape(n_c, n_t).any(axis=1)}
+
+
+def fit_metrics(spec: CalibrationSpec, out=None, *, quiet: bool = False, progress: bool = True) -> Path:
+    """Fit the free parameters so that the scripted modes' mean metrics match the target file (relative
+    residuals (sim / target - 1) / tolerance); the integer latency is profiled as in the log fit."""
+    from scipy.optimize import differential_evolution
+
+    from ..config import versions, write_run_record
+    from ..fileio import atomic_write_text, output_dir
+    from .rollout import trial_seeds
+
+    t0 = time.perf_counter()
+    settings, tol, tseed = load_targets(spec)
+    cfg = base_config(spec)
+    outdir = output_dir(out, "calibrate")
+    lat_free = [f for f in spec.free if f.integer]
+    cont = [f for f in spec.free if not f.integer]
+    lat_range = (list(range(int(round(lat_free[0].lower)), int(round(lat_free[0].upper)) + 1)) if lat_free
+                 else [cfg.plant.sensor.latency_frames])
+    lo = np.array([math.log10(f.lower) if f.log_scale else f.lower for f in cont])
+    hi = np.array([math.log10(f.upper) if f.log_scale else f.upper for f in cont])
+    seeds = {st.name: trial_seeds(tseed, st.trials) for st in settings}
+    cells = [(st, mode, k, v) for st in settings for mode, mets in st.targets.items() for k, v in mets.items()]
+    evals = {"episodes": 0}
+
+    def simulate(u_rows: np.ndarray) -> tuple[np.ndarray, dict]:
+        """(S, L) objective and the metrics of every (candidate, latency)."""
+        cands = [{**{f.param: float(_to_value(f, u[j])) for j, f in enumerate(cont)}, "sensor.latency_frames": L}
+                 for u in np.atleast_2d(u_rows) for L in lat_range]
+        sims = {}
+        for st in settings:
+            for mode in st.targets:
+                sims[(st.name, mode)] = closed_loop_metrics(st, mode, cands, seeds[st.name])
+                evals["episodes"] += len(cands) * st.trials
+        res = np.stack([(sims[(st.name, mode)][k] / v - 1.0) / tol for st, mode, k, v in cells], axis=1)
+        lost = np.any([sims[key]["lost"] for key in sims], axis=0)
+        # a lost MO is a failed candidate: a large finite penalty (an inf would stall DE's convergence test)
+        chi = np.sum(np.nan_to_num(res, nan=1e3) ** 2, axis=1) + np.where(lost, LOST_PENALTY, 0.0)
+        return chi.reshape(-1, len(lat_range)), {"res": res, "sims": sims, "cands": cands}
+
+    bar = _bar(spec.maxiter, progress)
+    de = differential_evolution(lambda cols: simulate(cols.T)[0].min(axis=1), list(zip(lo, hi)), vectorized=True,
+                                updating="deferred", popsize=spec.popsize, maxiter=spec.maxiter, seed=spec.seed,
+                                polish=False, tol=1e-6, init="latinhypercube",
+                                callback=_ticker(bar))
+    if bar is not None:
+        bar.close()
+    chi, detail = simulate(de.x)
+    li = int(np.argmin(chi[0]))
+    best = detail["cands"][li]
+    rows = []
+    for j, (st, mode, k, v) in enumerate(cells):
+        simv = float(detail["sims"][(st.name, mode)][k][li])
+        rows.append({"setting": st.name, "mode": mode, "metric": k, "target": v, "simulated": simv,
+                     "rel_error": simv / v - 1.0, "within_tolerance": bool(abs(simv / v - 1.0) <= tol)})
+    orderings = _orderings(detail, settings, li)
+    values = {k: v for k, v in best.items()}
+    rep = {"spec": str(spec.path), "targets": spec.targets, "tolerance": tol, "trial_seed": tseed,
+           "fitted": values, "chi2": float(chi[0, li]),
+           "latency_profile_chi2": {int(L): float(c) for L, c in zip(lat_range, chi[0])},
+           "cells": rows, "within_tolerance": sum(r["within_tolerance"] for r in rows), "n_cells": len(rows),
+           "orderings_kept": orderings, "episodes": evals["episodes"],
+           "de_generations": int(de.nit), "wall_seconds": time.perf_counter() - t0, "versions": versions()}
+    atomic_write_text(outdir / "calibration.json", json.dumps(_finite_json(rep), indent=2, allow_nan=False))
+    atomic_write_text(outdir / "calibrated.yaml", _calibrated_config(cfg, values))
+    md = _metrics_md(rep)
+    atomic_write_text(outdir / "report.md", md)
+    write_run_record(outdir, make_config(_yaml_load(_calibrated_config(cfg, values))), {"seed": spec.seed},
+                     {"spec": str(spec.path)})
+    if not quiet:
+        print(md)
+        print(f"wrote {outdir}/report.md, calibration.json, calibrated.yaml")
+    return outdir
+
+
+def _orderings(detail, settings, li) -> dict:
+    """Does the fit keep the paper's orderings mode3 < mode2 < mode1 (Table 5 claims) per setting and metric?"""
+    out = {}
+    for st in settings:
+        modes = [m for m in ("mode3", "mode2", "mode1") if m in st.targets]
+        if len(modes) < 3:
+            continue
+        for k in ("Er", "ErMax", "In", "NMax"):
+            tg = [st.targets[m].get(k) for m in modes]
+            if None in tg:
+                continue
+            sim = [float(detail["sims"][(st.name, m)][k][li]) for m in modes]
+            paper_order = sorted(range(3), key=lambda i: tg[i])
+            out[f"{st.name} {k}"] = sorted(range(3), key=lambda i: sim[i]) == paper_order
+    return out
+
+
+def _metrics_md(rep: dict) -> str:
+    md = ["# magnav calibrate (target metrics)", "", f"Targets {rep['targets']}, tolerance ±{100 * rep['tolerance']:.0f} %, "
+          f"trial seed {rep['trial_seed']}.", "", "Fitted: " +
+          ", ".join(f"{k} = {v:.4g}" for k, v in rep["fitted"].items()) +
+          f" (chi2 {rep['chi2']:.1f} in units of the tolerance; {rep['within_tolerance']} of {rep['n_cells']} targets "
+          "within it).", "", "| setting | mode | metric | target | simulated | error | within |", "|---|---|---|---|---|---|---|"]
+    from ..metrics import fmt
+
+    for r in rep["cells"]:
+        md.append(f"| {r['setting']} | {r['mode']} | {r['metric']} | {fmt(r['metric'], r['target'])} | "
+                  f"{fmt(r['metric'], r['simulated'])} | {100 * r['rel_error']:+.1f} % | "
+                  f"{'yes' if r['within_tolerance'] else '**no**'} |")
+    md += ["", "Latency profile (chi2 at the best continuous values per latency): " +
+           ", ".join(f"{k}: {v:.1f}" for k, v in rep["latency_profile_chi2"].items()) + ".", "",
+           "Orderings of the targets kept: " + ", ".join(f"{k} {'yes' if v else 'no'}"
+                                                       for k, v in rep["orderings_kept"].items()) + ".", "",
+           f"{rep['episodes']} closed-loop episodes, {rep['de_generations']} DE generations, {rep['wall_seconds']:.0f} s."]
+    return "\n".join(md) + "\n"
 
 
 # ----------------------------------------------------------------------------------------------- example
