@@ -43,7 +43,12 @@ def selection_score(model: Path, episodes: int = SELECTION_EPISODES) -> float:
     return -float(np.mean(per_step))
 
 
-def ship(run_dir: str | Path, name: str, dest: str | Path | None = None) -> Path:
+SUITES = ("benchmark", "constrained")  # which evaluation a recipe is for (magnav benchmark / magnav constrained)
+
+
+def ship(run_dir: str | Path, name: str, dest: str | Path | None = None, suite: str = "benchmark") -> Path:
+    if suite not in SUITES:
+        raise ValueError(f"suite {suite!r}: one of {SUITES}")
     run = Path(run_dir)
     rec = json.loads((run / "recipe.json").read_text())
     root = Path(dest) if dest else Path(__file__).resolve().parent / "policies" / name
@@ -63,14 +68,26 @@ def ship(run_dir: str | Path, name: str, dest: str | Path | None = None) -> Path
         print(f"seed {s}: selection score {scores[s]:.4f}")
     order = sorted(scores, key=lambda k: scores[k])
     median = order[(len(order) - 1) // 2]  # the lower median for an even count
-    out = {"name": name, "algo": rec["algo"], "seeds": rec["seeds"], "shipped_seed": median,
+    out = {"name": name, "algo": rec["algo"], "seeds": rec["seeds"], "shipped_seed": median, "suite": suite,
            "selection": {"rule": "median of the seeds' selection scores (agents/ship.py)",
                          "episodes": SELECTION_EPISODES, "trial_seed": SELECTION_SEED,
                          "scores": {str(k): v for k, v in scores.items()}},
-           "training": {k: rec.get(k) for k in ("config", "env_config", "timesteps", "wall_seconds_per_seed")}}
+           "training": {k: _relative(rec.get(k)) for k in ("config", "env_config", "timesteps",
+                                                            "wall_seconds_per_seed")}}
     (root / "recipe.json").write_text(json.dumps(out, indent=2) + "\n")
     print(f"shipped {name}: median seed {median} -> {root}")
     return root
+
+
+def _relative(v):
+    """A path inside the repository as a repository-relative path (no machine paths in provenance)."""
+    repo = Path(__file__).resolve().parent.parent
+    if isinstance(v, str) and Path(v).is_absolute():
+        try:
+            return str(Path(v).resolve().relative_to(repo))
+        except ValueError:
+            return v
+    return v
 
 
 def main(argv=None) -> int:
@@ -78,8 +95,11 @@ def main(argv=None) -> int:
     ap.add_argument("run_dir", help="output folder of `magnav train --seeds ...`")
     ap.add_argument("name", help="policy name (folder under agents/policies/)")
     ap.add_argument("--dest", default=None, help="destination folder (default agents/policies/NAME)")
+    ap.add_argument("--suite", default="benchmark", choices=SUITES,
+                    help="the evaluation the recipe is for: magnav benchmark (general tracking) or magnav "
+                         "constrained (MagNav-LowLoad-v0)")
     args = ap.parse_args(argv)
-    ship(args.run_dir, args.name, args.dest)
+    ship(args.run_dir, args.name, args.dest, args.suite)
     return 0
 
 

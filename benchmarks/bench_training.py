@@ -27,7 +27,7 @@ def time_to_beat() -> list[dict]:
     from magnav_gym.experiments.benchmark import shipped_recipes
 
     rows = []
-    for name, folder in shipped_recipes().items():
+    for name, folder in shipped_recipes(None).items():
         rec = json.loads((folder / "recipe.json").read_text())
         for s in rec["seeds"]:
             f = folder / "seeds" / f"seed{s}" / "curve.csv"

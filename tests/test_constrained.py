@@ -36,9 +36,9 @@ def test_episode_cost_is_the_sum_of_info_cost_until_the_episode_ends():
 
 def test_constrained_end_to_end_with_a_two_seed_lagrangian_recipe(tmp_path):
     pytest.importorskip("stable_baselines3")
+    from magnav_agents.train import train_seeds
     from tiny_configs import PPO_YAML
 
-    from magnav_agents.train import train_seeds
     from magnav_gym.experiments.constrained import constrained
 
     conf = tmp_path / "lag.yaml"

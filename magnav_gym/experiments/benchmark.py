@@ -268,14 +268,21 @@ TABLE_METRICS = ("Er", "ErMax", "In", "NMax")
 GOAL_P, GOAL_DELTA, GOAL_POI = 0.01, 0.5, 0.9
 
 
-def shipped_recipes() -> dict[str, Path]:
-    """Learned recipes shipped with multi-seed provenance (``agents/policies/<name>/recipe.json``)."""
+def shipped_recipes(suite: str | None = "benchmark") -> dict[str, Path]:
+    """Learned recipes shipped with multi-seed provenance (``agents/policies/<name>/recipe.json``) for
+    ``suite`` (their ``suite`` entry: ``benchmark`` or ``constrained``; None: all)."""
+    import json
+
     try:
         import magnav_agents
     except ImportError:
         return {}
     root = Path(magnav_agents.__file__).parent / "policies"
-    return {p.parent.name: p.parent for p in sorted(root.glob("*/recipe.json"))}
+    out = {}
+    for p in sorted(root.glob("*/recipe.json")):
+        if suite is None or json.loads(p.read_text()).get("suite", "benchmark") == suite:
+            out[p.parent.name] = p.parent
+    return out
 
 
 def _sweep_grid(quick: bool) -> tuple[np.ndarray, np.ndarray]:

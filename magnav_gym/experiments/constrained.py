@@ -63,12 +63,11 @@ def _check_cost_units(task: Task, controllers: list[Controller]) -> None:
 def tune_mode3(task: Task, trials: int = TUNE_TRIALS, backend=None, quick: bool = False) -> dict:
     """The Figure-9 tuning of mode 3 with the lowest mean Er whose mean episode cost is within the budget
     (and no MO lost), on ``trials`` seeds of ``TUNE_SEED``."""
+    from ..controllers.modes import Mode3
     from .benchmark import sweep_units
     from .execution import LocalBackend
     from .rollout import trial_seeds
     from .units import rollout_unit
-
-    from ..controllers.modes import Mode3
 
     seeds = trial_seeds(TUNE_SEED, trials)
     ns, kf = _sweep_grid(quick)
@@ -119,7 +118,8 @@ def constrained(learned: dict[str, str | Path] | None = None, *, trials: int = 5
     if not 2 <= trials <= 100_000:
         raise UserInputError(f"trials = {trials}: need 2..100000")
     task = _task()
-    recipes = {k: recipe_seeds(k, v) for k, v in (learned if learned is not None else shipped_recipes()).items()}
+    # default: the constrained recipes and, for reference, the general ones (shipped_recipes(None))
+    recipes = {k: recipe_seeds(k, v) for k, v in (learned if learned is not None else shipped_recipes(None)).items()}
     learned_cs = [c for cs in recipes.values() for c in cs]
     _check_cost_units(task, learned_cs)
     outdir = output_dir(out, "constrained-quick" if quick else "constrained")
@@ -212,7 +212,7 @@ def _report_md(rep: dict, entries) -> str:
         md += ["## Across training seeds (mean [95 % CI] of the per-seed means)", "",
                "| recipe | Er (mm) | NMax (uN) | episode cost | within budget |", "|---|---|---|---|---|"]
         for name, a in rep["across_seeds"].items():
-            cell = lambda k, f: f"{f(a[k][0])} [{f(a[k][1])}, {f(a[k][2])}]"  # noqa: E731
+            cell = lambda k, f: f"{f(a[k][0])} [{f(a[k][1])}, {f(a[k][2])}]"
             md.append(f"| {name} | {cell('Er', lambda v: fmt('Er', v))} | {cell('NMax', lambda v: fmt('NMax', v))} | "
                       f"{cell('cost', lambda v: f'{v:.2f}')} | {cell('within_budget', lambda v: f'{100 * v:.1f} %')} |")
         md.append("")
