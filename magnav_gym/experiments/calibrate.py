@@ -694,12 +694,16 @@ def fit_metrics(spec: CalibrationSpec, out=None, *, quiet: bool = False, progres
         rows.append({"setting": st.name, "mode": mode, "metric": k, "target": v, "simulated": simv,
                      "rel_error": simv / v - 1.0, "within_tolerance": bool(abs(simv / v - 1.0) <= tol)})
     orderings = _orderings(detail, settings, li)
+    # what each latency does to every mode (at the fitted continuous values): why targets conflict
+    per_latency = {f"{st.name} {mode}": {k: [float(v) for v in detail["sims"][(st.name, mode)][k]]
+                                         for k in ("Er", "ErMax", "NMax")}
+                   for st in settings for mode in st.targets}
     values = {k: v for k, v in best.items()}
     rep = {"spec": str(spec.path), "targets": spec.targets, "tolerance": tol, "trial_seed": tseed,
            "fitted": values, "chi2": float(chi[0, li]),
            "latency_profile_chi2": {int(L): float(c) for L, c in zip(lat_range, chi[0])},
            "cells": rows, "within_tolerance": sum(r["within_tolerance"] for r in rows), "n_cells": len(rows),
-           "orderings_kept": orderings, "episodes": evals["episodes"],
+           "orderings_kept": orderings, "per_latency": per_latency, "episodes": evals["episodes"],
            "de_generations": int(de.nit), "wall_seconds": time.perf_counter() - t0, "versions": versions()}
     atomic_write_text(outdir / "calibration.json", json.dumps(_finite_json(rep), indent=2, allow_nan=False))
     atomic_write_text(outdir / "calibrated.yaml", _calibrated_config(cfg, values))
@@ -746,6 +750,11 @@ def _metrics_md(rep: dict) -> str:
            ", ".join(f"{k}: {v:.1f}" for k, v in rep["latency_profile_chi2"].items()) + ".", "",
            "Orderings of the targets kept: " + ", ".join(f"{k} {'yes' if v else 'no'}"
                                                        for k, v in rep["orderings_kept"].items()) + ".", "",
+           "What each latency does (the other fitted values held): Er / ErMax in mm per latency "
+           f"{list(rep['latency_profile_chi2'])} frames", ""]
+    for key, mets in rep["per_latency"].items():
+        md.append(f"* {key}: " + ", ".join(f"{1e3 * e:.2f} / {1e3 * m:.1f}" for e, m in zip(mets["Er"], mets["ErMax"])))
+    md += ["",
            f"{rep['episodes']} closed-loop episodes, {rep['de_generations']} DE generations, {rep['wall_seconds']:.0f} s."]
     return "\n".join(md) + "\n"
 
