@@ -3,7 +3,8 @@
 RUN_DIR is the output of ``magnav train --seeds ...`` (``recipe.json`` and ``seed<k>/``). For every seed the
 inference files are copied to ``agents/policies/NAME/seeds/seed<k>/``: ``model.zip`` (weights; loaded without
 unpickling), ``vecnormalize.json``, ``env.yaml`` (the resolved training env), ``run.yaml`` (versions,
-command line), ``train.json`` (timing) and ``curve.csv`` (training-time evaluations).
+command line), ``train.json`` (timing), ``curve.csv`` (training-time evaluations) and, for PPO-Lagrangian,
+``lagrangian.csv`` (the multiplier and episode cost per rollout).
 
 The shipped seed is the median one, chosen before any benchmark is run and on the training distribution
 only: each seed runs 100 episodes of its own training env on seeds that neither training (12345) nor the
@@ -26,6 +27,7 @@ import yaml
 SELECTION_SEED = 2024
 SELECTION_EPISODES = 100
 FILES = ("model.zip", "vecnormalize.json", "run.yaml", "train.json", "curve.csv")
+OPTIONAL_FILES = ("lagrangian.csv",)  # the multiplier and episode costs of a PPO-Lagrangian run
 
 
 def selection_score(model: Path, episodes: int = SELECTION_EPISODES) -> float:
@@ -61,6 +63,9 @@ def ship(run_dir: str | Path, name: str, dest: str | Path | None = None, suite: 
             if not (src / f).is_file():
                 raise FileNotFoundError(f"{src / f} missing: was seed {s} trained to the end?")
             shutil.copy2(src / f, dst / f)
+        for f in OPTIONAL_FILES:
+            if (src / f).is_file():
+                shutil.copy2(src / f, dst / f)
         cfg = yaml.safe_load((src / "run.yaml").read_text())["config"]
         (dst / "env.yaml").write_text("# The resolved env this seed was trained in (magnav train wrote it to "
                                       "run.yaml).\n" + yaml.safe_dump(cfg, sort_keys=False))
@@ -82,6 +87,8 @@ def ship(run_dir: str | Path, name: str, dest: str | Path | None = None, suite: 
 def _relative(v):
     """A path inside the repository as a repository-relative path (no machine paths in provenance)."""
     repo = Path(__file__).resolve().parent.parent
+    if v == "None":  # written by magnav-gym <= 0.2.0 for "the hyperparameters' env_kwargs"
+        return None
     if isinstance(v, str) and Path(v).is_absolute():
         try:
             return str(Path(v).resolve().relative_to(repo))

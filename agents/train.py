@@ -492,7 +492,9 @@ def train_seeds(algo: str, seeds: list[int], *, out: str | Path | None = None, q
             train(algo, seed=s, out=run, quiet=quiet, resume=resume, **kwargs)
     walls = {s: json.loads((outdir / f"seed{s}" / "train.json").read_text())["wall_seconds_this_run"] for s in seeds}
     rec = {"algo": algo, "seeds": seeds, "config": str(kwargs.get("config") or CONFIG_DIR / f"{algo}.yaml"),
-           "env_config": str(kwargs.get("env_config")), "timesteps": kwargs.get("timesteps"),
+           # None: the env is the hyperparameter file's env_kwargs (its run.yaml holds the resolved env)
+           "env_config": str(kwargs["env_config"]) if kwargs.get("env_config") else None,
+           "timesteps": kwargs.get("timesteps"),
            "wall_seconds_per_seed": walls}
     atomic_write_text(outdir / "recipe.json", json.dumps(rec, indent=2, default=str))
     return outdir

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import time
 from pathlib import Path
 
@@ -150,8 +151,8 @@ def constrained(learned: dict[str, str | Path] | None = None, *, trials: int = 5
     shipped = {name: next((c for c in cs if c.shipped), cs[len(cs) // 2]) for name, cs in recipes.items()}
     groups = {"mode3": "mode3", "mode3-budget": "mode3-budget"} | {n: c.label for n, c in shipped.items()}
     tests = S.comparison_table({k: {g: _finite(res[lab][k]) for g, lab in groups.items()} for k in ("Er", "cost")})
-    across = {name: {k: _across([res[c.label][k] for c in cs]) for k in METRICS}
-              | {"within_budget": _across([np.asarray(res[c.label]["cost"] <= d, float) for c in cs])}
+    across = {name: {k: _across([res[c.label][k] for c in cs], lo=0.0) for k in METRICS}
+              | {"within_budget": _across([np.asarray(res[c.label]["cost"] <= d, float) for c in cs], 0.0, 1.0)}
               for name, cs in recipes.items()}
 
     lines = ["controller,training_seed,shipped,trial,trial_seed,terminated,cost," + ",".join(KEYS)]
@@ -179,10 +180,13 @@ def constrained(learned: dict[str, str | Path] | None = None, *, trials: int = 5
     return outdir
 
 
-def _across(per_seed) -> list[float]:
+def _across(per_seed, lo: float = -math.inf, hi: float = math.inf) -> list[float]:
+    """Mean [95 % CI] of the per-seed means, the CI clipped to the quantity's range (a cost is >= 0, a
+    share in [0, 1]: with few seeds the t interval would leave it)."""
     from .aggregate import mean_ci
 
-    return list(mean_ci([float(np.nanmean(v)) for v in per_seed]))
+    m, a, b = mean_ci([float(np.nanmean(v)) for v in per_seed])
+    return [m, max(a, lo), min(b, hi)]
 
 
 def _show(k: str, v: float) -> str:
@@ -239,9 +243,10 @@ def _figures(outdir: Path, entries, res, recipes, d: float) -> list[str]:
         ax.annotate(label, (x, y), fontsize=7, xytext=(3, 3), textcoords="offset points")
     ax.axvline(d, color="r", ls="--", lw=1, label=f"budget {d:g}")
     ax.set_xscale("symlog", linthresh=0.1)
+    ax.set_xlim(left=0.0)  # a cost is >= 0
     ax.set_xlabel("mean episode cost (sum of info['cost'])")
     ax.set_ylabel("Er (mm)")
-    ax.set_title("MagNav-LowLoad-v0: tracking against safety cost (left of the line: within budget)")
+    ax.set_title("MagNav-LowLoad-v0: Er against episode cost (left of the line: within budget)", fontsize=9)
     ax.legend(fontsize=8)
     save_figure(fig, outdir / "er_cost.png")
     made.append("er_cost.png")
@@ -261,6 +266,7 @@ def _figures(outdir: Path, entries, res, recipes, d: float) -> list[str]:
                 a2.plot(step, lam, lw=0.8)
         a1.axhline(d, color="r", ls="--", lw=1, label="budget")
         a1.set_yscale("symlog", linthresh=1.0)
+        a1.set_ylim(bottom=0.0)
         a1.set_ylabel("episode cost (training)")
         a1.legend(fontsize=7)
         a2.set_ylabel("Lagrange multiplier")

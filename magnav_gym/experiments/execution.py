@@ -59,8 +59,12 @@ class RayBackend:
                 kw["address"] = address
             elif num_cpus:
                 kw["num_cpus"] = int(num_cpus)
-            # workers must find the same package: pass this process's import path (a no-op when installed)
-            kw["runtime_env"] = {"env_vars": {"PYTHONPATH": os.pathsep.join(_package_path())}}
+            # workers must find the same package: pass this process's import path (a no-op when installed).
+            # Ray runs one unit per CPU, so each worker's kernels run on one thread: numba's threaded plant
+            # path in every worker would oversubscribe the cores (measured: Ray at 0.50x local on 2 CPUs)
+            threads = str(max(1, int(cpus_per_task)))
+            kw["runtime_env"] = {"env_vars": {"PYTHONPATH": os.pathsep.join(_package_path()),
+                                              "NUMBA_NUM_THREADS": threads, "OMP_NUM_THREADS": threads}}
             try:
                 ray.init(**kw)
             except (ConnectionError, RuntimeError, ValueError) as exc:
