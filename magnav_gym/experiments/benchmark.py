@@ -268,16 +268,23 @@ TABLE_METRICS = ("Er", "ErMax", "In", "NMax")
 GOAL_P, GOAL_DELTA, GOAL_POI = 0.01, 0.5, 0.9
 
 
+def policies_root() -> Path | None:
+    """``agents/policies`` (installed as ``magnav_agents/policies``), or None without the agents package."""
+    try:
+        import magnav_agents
+    except ImportError:
+        return None
+    return Path(magnav_agents.__file__).parent / "policies"
+
+
 def shipped_recipes(suite: str | None = "benchmark") -> dict[str, Path]:
     """Learned recipes shipped with multi-seed provenance (``agents/policies/<name>/recipe.json``) for
     ``suite`` (their ``suite`` entry: ``benchmark`` or ``constrained``; None: all)."""
     import json
 
-    try:
-        import magnav_agents
-    except ImportError:
+    root = policies_root()
+    if root is None:
         return {}
-    root = Path(magnav_agents.__file__).parent / "policies"
     out = {}
     for p in sorted(root.glob("*/recipe.json")):
         if suite is None or json.loads(p.read_text()).get("suite", "benchmark") == suite:

@@ -28,11 +28,11 @@ def shipped_policies() -> dict[str, Path]:
     the recipe's shipped (median) seed, ``seeds/seed<k>/model.zip`` named in ``recipe.json``."""
     import json
 
-    try:
-        import magnav_agents
-    except ImportError:
+    from .benchmark import policies_root
+
+    root = policies_root()
+    if root is None:
         return {}
-    root = Path(magnav_agents.__file__).parent / "policies"
     out = {}
     for rec in sorted(root.glob("*/recipe.json")):
         seed = json.loads(rec.read_text()).get("shipped_seed")
