@@ -24,12 +24,15 @@ from magnav_gym.envs.vector_env import MagNavVectorEnv
 
 VARIANTS = {  # plant models: every runtime switch of the kernel at least once
     "P default": {},
-    "P lag drive, latency, encoders": {"plant.drive.model": "lag", "plant.sensor.latency_frames": 1,
-                                       "plant.sensor.encoder_resolution_x": 1e-5,
-                                       "plant.sensor.encoder_resolution_theta": 1e-3},
+    "P lag drive, latency, delays, encoders": {"plant.drive.model": "lag", "plant.sensor.latency_frames": 1,
+                                               "plant.sensor.processing_delay": 0.012,
+                                               "plant.drive.setpoint_bandwidth": 3.0,
+                                               "plant.sensor.encoder_resolution_x": 1e-5,
+                                               "plant.sensor.encoder_resolution_theta": 1e-3},
     "R kelvin-voigt, schiller-naumann": {"profile": "R", "plant.contact.model": "kelvin_voigt"},
-    "P shear-thinning, long horizon, incremental": {"plant.fluid.shear_thinning": True,
-                                                    "scenario.horizon": 40.0, "action.mode": "incremental"},
+    "P shear-thinning, long horizon, incremental, delays": {
+        "plant.fluid.shear_thinning": True, "scenario.horizon": 40.0, "action.mode": "incremental",
+        "plant.sensor.processing_delay": 0.03, "plant.drive.setpoint_bandwidth": 10.0},
     "P families, relative frame, history, random latency": {
         "scenario": "train_mix", "observation.frame": "relative", "observation.history_frames": [1, 2, 5],
         "observation.preview_frames": [3, 30], "reward.lost_weight": 1.0,
