@@ -169,7 +169,10 @@ class MagNavEnv(gym.Env):
       limits; reference shapes and families; the relative observation frame, camera history and latency of
       any length; the ``lost`` and ``excess`` reward terms (0 by default); NumPy info values; the camera
       noise of a reset is drawn from the env's own stream (in 0.1.0 a reset could shift later frames onto
-      another env's noise: trained policies of 0.1.0 saw slightly different noise; evaluations did not).
+      another env's noise: trained policies of 0.1.0 saw slightly different noise; evaluations did not);
+      ``sensor.processing_delay`` and ``drive.setpoint_bandwidth`` (off by default), with four more entries
+      at the end of ``info["state"]`` (``physics.plant.STATE_FIELDS``: the command in force and the
+      filtered setpoints).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
