@@ -87,8 +87,6 @@ def ship(run_dir: str | Path, name: str, dest: str | Path | None = None, suite: 
 def _relative(v):
     """A path inside the repository as a repository-relative path (no machine paths in provenance)."""
     repo = Path(__file__).resolve().parent.parent
-    if v == "None":  # written by magnav-gym <= 0.2.0 for "the hyperparameters' env_kwargs"
-        return None
     if isinstance(v, str) and Path(v).is_absolute():
         try:
             return str(Path(v).resolve().relative_to(repo))

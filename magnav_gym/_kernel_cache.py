@@ -10,6 +10,7 @@ cache files (numba then recompiles, ~20 s once)."""
 from __future__ import annotations
 
 import hashlib
+import os
 from pathlib import Path
 
 _ROOT = Path(__file__).resolve().parent
@@ -39,7 +40,7 @@ def invalidate_stale_cache(root: Path = _ROOT) -> bool:
         for f in stale:
             f.unlink(missing_ok=True)
         stamp.parent.mkdir(exist_ok=True)
-        tmp = stamp.with_suffix(".tmp")
+        tmp = stamp.with_suffix(f".{os.getpid()}.tmp")  # processes importing at once do not share it
         tmp.write_text(want + "\n")
         tmp.replace(stamp)
         return bool(stale)

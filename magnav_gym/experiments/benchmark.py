@@ -505,10 +505,13 @@ def _mean_sd(v) -> list[float]:
     return [float(f.mean()), float(f.std(ddof=1)) if f.size > 1 else 0.0]
 
 
-def _seed_ci(per_seed_values) -> list[float]:
+def _seed_ci(per_seed_values, lo: float = -np.inf, hi: float = np.inf) -> list[float]:
+    """Mean [95 % CI] of the per-seed means, the CI clipped to the quantity's range [lo, hi] (with few
+    seeds a t interval can leave it: a cost below 0, a share above 1)."""
     from .aggregate import mean_ci
 
-    return list(mean_ci([float(np.nanmean(v)) for v in per_seed_values]))
+    m, a, b = mean_ci([float(np.nanmean(v)) for v in per_seed_values])
+    return [float(m), float(max(a, lo)), float(min(b, hi))]
 
 
 def _pair(tests: list[dict], metric: str, a: str, b: str) -> dict:

@@ -48,6 +48,7 @@ import numpy as np
 
 from ..config import ConfigError, load_yaml, make_config, to_dict
 from ..params import ParameterError, PlantParams, UserInputError
+from .benchmark import _bar
 
 LOG_COLUMNS = ("t", "x_cam", "x_m", "theta_m", "x_m_cmd", "theta_cmd")
 OPTIONAL_COLUMNS = ("x_ref",)
@@ -340,7 +341,7 @@ def calibrate(spec_path: str | Path, out: str | Path | None = None, *, quiet: bo
     def chi2_all_lat(sim):
         return np.stack([np.sum(residuals(sim, log, L, sigma) ** 2, axis=1) for L in lat_range], axis=1)
 
-    bar = _bar(spec.maxiter, progress)
+    bar = _bar(spec.maxiter, "calibrate (DE generations)", progress)
 
     def de_objective(x_cols):  # vectorized: (n_cont, S) -> (S,)
         return chi2_all_lat(sim_of(x_cols.T)).min(axis=1)
@@ -376,14 +377,12 @@ def calibrate(spec_path: str | Path, out: str | Path | None = None, *, quiet: bo
     m, nfree = r_fit.size, len(x_fit)
     chi2 = float(np.sum(r_fit ** 2))
     s2 = chi2 / max(m - nfree, 1)
-    J = ls.jac
-    u, sv, vt = np.linalg.svd(J, full_matrices=False)
-    cov = s2 * (vt.T / np.where(sv > sv.max() * 1e-10, sv ** 2, np.inf)) @ vt
+    # one SVD of the Jacobian in bound-scaled units gives the covariance (pseudo-inverse) and the blind
+    # directions (a singular value below 1e-6 of the largest)
+    js = ls.jac * scale
+    _, svs, vts = np.linalg.svd(js, full_matrices=False)
+    cov = s2 * (vts.T / np.where(svs > svs[0] * 1e-10, svs ** 2, np.inf)) @ vts * np.outer(scale, scale)
     std = np.sqrt(np.maximum(np.diag(cov), 0.0))
-    # a direction the data does not see: a singular value below 1e-6 of the largest, in bound-scaled units
-    js = J * scale
-    svs = np.linalg.svd(js, compute_uv=False)
-    _, _, vts = np.linalg.svd(js, full_matrices=False)
     blind = np.zeros(nfree, dtype=bool)
     for kk in range(nfree):
         if svs[kk] < 1e-6 * svs[0]:
@@ -537,16 +536,6 @@ def _ticker(bar):
     return tick
 
 
-def _bar(total: int, progress: bool):
-    if not progress:
-        return None
-    try:
-        from tqdm.auto import tqdm
-    except ImportError:
-        return None
-    return tqdm(total=total, desc="calibrate (DE generations)", leave=False)
-
-
 # ----------------------------------------------------------------------------------------- target metrics
 @dataclass(frozen=True)
 class Setting:
@@ -600,44 +589,19 @@ def _to_value(f: FreeParam, u: np.ndarray) -> np.ndarray:
 
 def closed_loop_metrics(setting: Setting, mode: str, candidates: list[dict], seeds: list[int]) -> dict:
     """Mean metrics of ``mode`` per candidate parameter set (a dict of plant values), every candidate on the
-    same trial seeds (plants of the setting's randomisation, references, noise), all in one vector env."""
+    same trial seeds (plants of the setting's randomisation, references, noise), all in one rollout."""
     from ..controllers import make_policy
-    from ..envs.vector_env import MagNavVectorEnv
-    from ..metrics import KEYS
+    from .rollout import rollout
 
     n_c, n_t = len(candidates), len(seeds)
-    max_lat = max([int(c.get("sensor.latency_frames", 0)) for c in candidates] + [0])
-    cfg = make_config(setting.config, overrides={"plant.sensor.latency_frames": max_lat})  # sizes the buffer
-    venv = MagNavVectorEnv(n_c * n_t, cfg)
-    pol = make_policy(mode, cfg)
-    opts = dict(pol.reset_options() or {})
-    all_seeds = [s for _ in range(n_c) for s in seeds]
-    venv.reset(seed=all_seeds, options=opts)
-    sampled = [dict(venv.core.perturbation[i]) for i in range(n_c * n_t)]
-    for i in range(n_c * n_t):  # again with the same seeds: the same draws, plus the candidate's values
-        cand = candidates[i // n_t]
-        pert = {**sampled[i], "sensor.latency_frames": 0, **cand}
-        pert["sensor.latency_frames"] = int(pert["sensor.latency_frames"])
-        mask = np.zeros(n_c * n_t, dtype=bool)
-        mask[i] = True
-        obs, _ = venv.reset(seed=all_seeds, options={**opts, "reset_mask": mask, "perturbation": pert})
-    obs = venv._obs.copy()
-    out = {k: np.full(n_c * n_t, np.nan) for k in KEYS}
-    lost = np.zeros(n_c * n_t, dtype=bool)
-    done = np.zeros(n_c * n_t, dtype=bool)
-    state, start = None, np.ones(n_c * n_t, dtype=bool)
-    while not done.all():
-        a, state = pol.predict(obs, state=state, episode_start=start, deterministic=True)
-        start[:] = False
-        obs, _, term, trunc, info = venv.step(a)
-        ended = (term | trunc) & ~done
-        if ended.any():
-            for k in KEYS:
-                out[k][ended] = info["metrics"][k][ended]
-            lost[ended & term] = True
-            done |= ended
-    means = {k: np.nanmean(v.reshape(n_c, n_t), axis=1) for k, v in out.items()}
-    return means | {"lost": lost.reshape(n_c, n_t).any(axis=1)}
+    lat0 = setting.config.plant.sensor.latency_frames
+    lats = [int(c.get("sensor.latency_frames", lat0)) for c in candidates]
+    # the camera buffer is sized for the longest latency; every trial then sets its own
+    cfg = make_config(setting.config, overrides={"plant.sensor.latency_frames": max(lats)})
+    extra = [{**c, "sensor.latency_frames": lat} for c, lat in zip(candidates, lats) for _ in range(n_t)]
+    r = rollout(make_policy(mode, cfg), cfg, [s for _ in range(n_c) for s in seeds], perturbations=extra)
+    means = {k: np.nanmean(v.reshape(n_c, n_t), axis=1) for k, v in r.metrics.items()}
+    return means | {"lost": r.terminated.reshape(n_c, n_t).any(axis=1)}
 
 
 def fit_metrics(spec: CalibrationSpec, out=None, *, quiet: bool = False, progress: bool = True) -> Path:
@@ -678,7 +642,7 @@ def fit_metrics(spec: CalibrationSpec, out=None, *, quiet: bool = False, progres
         chi = np.sum(np.nan_to_num(res, nan=1e3) ** 2, axis=1) + np.where(lost, LOST_PENALTY, 0.0)
         return chi.reshape(-1, len(lat_range)), {"res": res, "sims": sims, "cands": cands}
 
-    bar = _bar(spec.maxiter, progress)
+    bar = _bar(spec.maxiter, "calibrate (DE generations)", progress)
     de = differential_evolution(lambda cols: simulate(cols.T)[0].min(axis=1), list(zip(lo, hi)), vectorized=True,
                                 updating="deferred", popsize=spec.popsize, maxiter=spec.maxiter, seed=spec.seed,
                                 polish=False, tol=1e-6, init="latinhypercube",

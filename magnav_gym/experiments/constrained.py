@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import csv
 import json
-import math
 import time
 from pathlib import Path
 
@@ -30,7 +29,8 @@ import numpy as np
 from ..config import to_dict
 from ..metrics import KEYS, fmt
 from ..params import UserInputError
-from .benchmark import Controller, Task, _finite, _jsonable, _sweep_grid, config_root, recipe_seeds, task_env
+from .benchmark import (Controller, Task, _finite, _jsonable, _seed_ci, _sweep_grid, config_root, recipe_seeds,
+                        task_env)
 
 ENV_ID = "MagNav-LowLoad-v0"
 TASK_CONFIG = "tasks/low_load.yaml"
@@ -73,8 +73,8 @@ def tune_mode3(task: Task, trials: int = TUNE_TRIALS, backend=None, quick: bool 
     seeds = trial_seeds(TUNE_SEED, trials)
     ns, kf = _sweep_grid(quick)
     units = sweep_units(task, seeds, quick)
-    # the paper's own tuning is a candidate too (the grid need not contain it)
-    d_ns, d_kf = _default_tuning(Mode3)
+    paper = Mode3(task.config)  # the paper's own tuning (the grid need not contain it)
+    d_ns, d_kf = float(np.min(paper.n_star)) / paper.fs, float(paper.k_f)
     units.append({"policy": {"kind": "scripted", "name": "mode3", "kwargs": {"n_star": d_ns, "k_f": d_kf}},
                   "config": to_dict(task.config), "seeds": list(seeds), "sweep_first": len(ns), "tunings": 1,
                   "per_tuning": len(seeds)})
@@ -92,14 +92,6 @@ def tune_mode3(task: Task, trials: int = TUNE_TRIALS, backend=None, quick: bool 
     return {"n_star": float(ns[best]), "k_f": float(kf[best]), "tune_Er": float(er[best]),
             "tune_cost": float(cost[best]), "tune_seed": TUNE_SEED, "tune_trials": trials,
             "feasible": int(ok.sum()), "tunings": len(ns), "is_default": best == len(ns) - 1}
-
-
-def _default_tuning(cls) -> tuple[float, float]:
-    import inspect
-
-    n_star = inspect.signature(cls.__init__).parameters["n_star"].default
-    k_f = inspect.signature(cls.__mro__[1].__init__).parameters["k_f"].default  # the force loop's gain
-    return float(n_star), float(k_f)
 
 
 def constrained(learned: dict[str, str | Path] | None = None, *, trials: int = 500, seed: int = 7,
@@ -151,8 +143,8 @@ def constrained(learned: dict[str, str | Path] | None = None, *, trials: int = 5
     shipped = {name: next((c for c in cs if c.shipped), cs[len(cs) // 2]) for name, cs in recipes.items()}
     groups = {"mode3": "mode3", "mode3-budget": "mode3-budget"} | {n: c.label for n, c in shipped.items()}
     tests = S.comparison_table({k: {g: _finite(res[lab][k]) for g, lab in groups.items()} for k in ("Er", "cost")})
-    across = {name: {k: _across([res[c.label][k] for c in cs], lo=0.0) for k in METRICS}
-              | {"within_budget": _across([np.asarray(res[c.label]["cost"] <= d, float) for c in cs], 0.0, 1.0)}
+    across = {name: {k: _seed_ci([res[c.label][k] for c in cs], lo=0.0) for k in METRICS}
+              | {"within_budget": _seed_ci([np.asarray(res[c.label]["cost"] <= d, float) for c in cs], 0.0, 1.0)}
               for name, cs in recipes.items()}
 
     lines = ["controller,training_seed,shipped,trial,trial_seed,terminated,cost," + ",".join(KEYS)]
@@ -178,15 +170,6 @@ def constrained(learned: dict[str, str | Path] | None = None, *, trials: int = 5
         print(md)
         print(f"wrote {outdir}/report.md, report.json, results.csv, {', '.join(figs)}")
     return outdir
-
-
-def _across(per_seed, lo: float = -math.inf, hi: float = math.inf) -> list[float]:
-    """Mean [95 % CI] of the per-seed means, the CI clipped to the quantity's range (a cost is >= 0, a
-    share in [0, 1]: with few seeds the t interval would leave it)."""
-    from .aggregate import mean_ci
-
-    m, a, b = mean_ci([float(np.nanmean(v)) for v in per_seed])
-    return [m, max(a, lo), min(b, hi)]
 
 
 def _show(k: str, v: float) -> str:

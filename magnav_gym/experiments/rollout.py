@@ -38,12 +38,18 @@ MAX_BATCH = 4096  # trials per vector env: larger campaigns run in batches of th
 
 
 def rollout(policy, config: EnvConfig | dict | str | None, seeds: list[int], *, record: bool = False,
-            progress: bool = False, desc: str = "") -> Rollout:
+            progress: bool = False, desc: str = "", perturbations: list[dict] | None = None) -> Rollout:
     """One episode per seed, in native vector envs of up to ``MAX_BATCH`` plants; the policy gets batched
-    observations. Per-trial results do not depend on how the seeds are batched (tested)."""
+    observations. Per-trial results do not depend on how the seeds are batched (tested).
+
+    ``perturbations``: per trial, plant values set on top of what the trial's seed draws (its plant
+    perturbation, reference and noise stay those of the seed), e.g. a calibration candidate's delays."""
     cfg = make_config(config)
+    if perturbations is not None and len(perturbations) != len(seeds):
+        raise ValueError(f"{len(perturbations)} perturbations for {len(seeds)} trials")
     if len(seeds) > MAX_BATCH:
-        parts = [_rollout(policy, cfg, list(seeds[k:k + MAX_BATCH]), record, progress, desc)
+        parts = [_rollout(policy, cfg, list(seeds[k:k + MAX_BATCH]), record, progress, desc,
+                          None if perturbations is None else perturbations[k:k + MAX_BATCH])
                  for k in range(0, len(seeds), MAX_BATCH)]
         tr = {}
         if record:
@@ -53,14 +59,21 @@ def rollout(policy, config: EnvConfig | dict | str | None, seeds: list[int], *, 
         return Rollout({k: np.concatenate([p.metrics[k] for p in parts]) for k in KEYS}, list(seeds),
                        [d for p in parts for d in p.perturbations], np.concatenate([p.terminated for p in parts]), tr,
                        np.concatenate([p.cost for p in parts]))
-    return _rollout(policy, cfg, list(seeds), record, progress, desc)
+    return _rollout(policy, cfg, list(seeds), record, progress, desc, perturbations)
 
 
-def _rollout(policy, cfg: EnvConfig, seeds: list[int], record: bool, progress: bool, desc: str) -> Rollout:
+def _rollout(policy, cfg: EnvConfig, seeds: list[int], record: bool, progress: bool, desc: str,
+             extra: list[dict] | None = None) -> Rollout:
     n = len(seeds)
     venv = MagNavVectorEnv(n, cfg)
     opts = policy.reset_options() if hasattr(policy, "reset_options") else None
     obs, info0 = venv.reset(seed=list(seeds), options=opts)
+    if extra is not None:  # again with the same seeds (the same draws), plus each trial's values
+        for i in range(n):
+            mask = np.zeros(n, dtype=bool)
+            mask[i] = True
+            pert = {**venv.core.perturbation[i], **extra[i]}
+            obs, _ = venv.reset(seed=list(seeds), options={**(opts or {}), "reset_mask": mask, "perturbation": pert})
     perts = [dict(venv.core.perturbation[i]) for i in range(n)]
     state = None
     start = np.ones(n, dtype=bool)

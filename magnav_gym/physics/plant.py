@@ -265,15 +265,20 @@ def _advance_model(i, state, cmd, prm, ref, tdata, tmeta, diag, n_sub, h, dc, ta
     weight, kc, cc, el = p[P_WEIGHT], p[P_K_C], p[P_C_C], p[P_EL_CONST]
     inertia, ks, kd, b1n, b3n, kr0, gamma = p[P_INERTIA], p[P_K_S], p[P_K_D], p[P_B1N], p[P_B3N], p[P_K_R0], p[P_GAMMA]
     cell = NO_CELL  # the force table's bilinear patch around the MO, kept while it stays in the cell
+    # without a processing delay or a setpoint filter the setpoints are this frame's command throughout
+    setpath = k_new > 0 or alpha < 1.0
+    if not setpath:
+        xm_ref, th_ref = xm_new, th_new
     for k in range(n_sub):
         # 1. drives -> magnet pose (setpoint: the command in force, through the drive's bandwidth)
-        xm_cmd = xm_new if k >= k_new else xm_old
-        th_cmd = th_new if k >= k_new else th_old
-        if alpha >= 1.0:
-            xm_ref, th_ref = xm_cmd, th_cmd
-        else:
-            xm_ref += alpha * (xm_cmd - xm_ref)
-            th_ref += alpha * (th_cmd - th_ref)
+        if setpath:
+            xm_cmd = xm_new if k >= k_new else xm_old
+            th_cmd = th_new if k >= k_new else th_old
+            if alpha >= 1.0:
+                xm_ref, th_ref = xm_cmd, th_cmd
+            else:
+                xm_ref += alpha * (xm_cmd - xm_ref)
+                th_ref += alpha * (th_cmd - th_ref)
         if dc:
             u1 = position_controller(xm_ref, xm, xmd, kpx, kdx, umax)
             xm, xmd, ix = dc_motor_advance(xm, xmd, ix, u1, h, cx)
