@@ -180,6 +180,8 @@ def main(argv: list[str] | None = None) -> int:
     cal.add_argument("spec", nargs="?", default=None,
                      help="calibration spec YAML (free parameters, bounds, log); e.g. configs/calibration/example.yaml")
     cal.add_argument("--out", default=None, help="output folder (default: a new results/calibrate-<time>)")
+    cal.add_argument("--bootstrap", type=int, default=None, metavar="B",
+                     help="parametric-bootstrap replicates, each a full refit (default: the spec's 'bootstrap', 0)")
     cal.add_argument("--example", default=None, metavar="CSV",
                      help="instead: write a synthetic example log (and its hidden parameters beside it) to CSV")
     tn = sub.add_parser("tune", help="hyperparameter search with Ray Tune (Optuna search, ASHA early stopping)")
@@ -190,7 +192,7 @@ def main(argv: list[str] | None = None) -> int:
     tn.add_argument("--eval-every", type=int, default=50_000, help="env steps between the reported evaluations")
     tn.add_argument("--out", default=None, help="output folder (default: a new results/tune-<algo>-<time>)")
     tn.add_argument("--address", default=None, help="Ray cluster address (default: a local Ray instance)")
-    for sp in (rp, t, e, c, b, cs):
+    for sp in (rp, t, e, c, b, cs, cal):
         sp.add_argument("--backend", default="local", choices=["local", "ray"],
                         help="where the work units run: this process, or Ray (a cluster at --address, or a "
                              "local Ray instance)")
@@ -300,7 +302,13 @@ def main(argv: list[str] | None = None) -> int:
                 raise UserInputError("calibrate: give a spec file (e.g. the shipped example: magnav calibrate "
                                      f"{C.example_spec()}), or --example CSV to write a synthetic log")
             else:
-                C.calibrate(C.find_spec(args.spec), out=args.out)
+                from magnav_gym.experiments.execution import make_backend
+
+                be = make_backend(args.backend, args.address)
+                try:
+                    C.calibrate(C.find_spec(args.spec), out=args.out, bootstrap_replicates=args.bootstrap, backend=be)
+                finally:
+                    be.shutdown()
         elif args.cmd == "tune":
             from magnav_agents.tune import tune_hyperparameters
 

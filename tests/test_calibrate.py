@@ -44,9 +44,51 @@ def test_hidden_parameters_are_recovered_and_the_blind_one_is_reported(example):
         assert p[k]["identified"] == "yes" and err < max(0.05, 3 * p[k]["rel_std"]), (k, p[k], err)
     # Profile P's MO rolls and never slides: k_frD does not act, and the fit must say so
     assert p["contact.dynamic_friction"]["identified"] == "no" and p["contact.dynamic_friction"]["std"] is None
+    assert p["contact.dynamic_friction"]["range_scan"]["acts"] is False  # nowhere in its bounds
     assert 0.5 < rep["chi2_per_dof"] < 1.5 or rep["residual_rms"]["x_cam"] < 1.2 * 5e-5
     for f in ("report.md", "residuals.csv", "fit.png", "calibrated.yaml", "run.yaml"):
         assert (out / f).stat().st_size > 100
+
+
+def test_a_secondary_basin_of_the_coupling_does_not_capture_the_fit(tmp_path):
+    """Episode seed 0's log: the drive's response makes chi2 multimodal in the coupling and DE ends in the
+    basin near 1.36 (with one polish from DE's best the fit stayed there, 60 % off); the multi-start polish
+    finds the hidden 0.85 and reports the other minimum."""
+    log = C.make_example_log(tmp_path / "log0.csv", seed=0)
+    spec = tmp_path / "spec.yaml"
+    spec.write_text(C.example_spec().read_text().replace("log: example_log.csv", f"log: {log}"))
+    rep = json.loads((C.calibrate(spec, out=tmp_path / "fit", quiet=True, progress=False)
+                      / "calibration.json").read_text())
+    assert rep["optimiser"]["de_chi2"] > rep["chi2"] + 10.0  # DE alone was in the wrong basin
+    assert rep["parameters"]["drive.coupling"]["value"] == pytest.approx(0.85, rel=0.01)
+    assert any(abs(m["values"]["drive.coupling"] - 1.36) < 0.02 for m in rep["minima"][1:])
+
+
+def test_the_bootstrap_refits_synthetic_logs_reproducibly(tmp_path):
+    """Each replicate is the fit's replay plus fresh noise, refitted; replicate b's noise is fixed by the seed.
+    (The first 5 s of the example log and a small search keep it quick; the method is the same.)"""
+    import dataclasses
+
+    full = C.read_log(C.example_spec().parent / "example_log.csv")
+    short = C.RunLog(*(a[:150] for a in dataclasses.astuple(full)[:5]), full.x_ref[:150])
+    log = C.write_log(tmp_path / "short.csv", short)
+    spec = tmp_path / "spec.yaml"
+    spec.write_text(C.example_spec().read_text().replace("log: example_log.csv", f"log: {log}")
+                    .replace("popsize: 10", "popsize: 4").replace("maxiter: 30", "maxiter: 3")
+                    + "polish_starts: 2\nbootstrap: 2\n")
+    out = C.calibrate(spec, out=tmp_path / "fit", quiet=True, progress=False)
+    rep = json.loads((out / "calibration.json").read_text())
+    assert rep["bootstrap"]["replicates"] == 2 and rep["latency"]["bootstrap_same"] == 1.0
+    k = rep["parameters"]["contact.rolling_k0"]
+    assert k["bootstrap"]["ci95"][0] <= k["value"] * 1.01 and k["bootstrap"]["ci95"][1] >= k["value"] * 0.99
+    assert k["bootstrap"]["std"] > 0 and "bootstrap 95 %" in (out / "report.md").read_text()
+    names = [f.param for f in C.load_spec(spec).free if not f.integer] + [C.X0]
+    fitted = rep["parameters"] | rep["nuisance"]
+    unit = {"spec": str(spec), "x_fit": [fitted[n]["value"] for n in names], "latency": 2,
+            "rms": [5e-5, 1e-9, 1e-9], "replicate": 1, "replicates": 2,
+            "overrides": {"popsize": 4, "maxiter": 2, "polish_starts": 1}}
+    again = C._bootstrap_unit(unit)
+    assert again == C._bootstrap_unit(unit) and again != C._bootstrap_unit(unit | {"replicate": 0})
 
 
 def test_the_calibrated_config_is_an_env_config(example):
@@ -68,6 +110,12 @@ def test_the_calibrated_config_is_an_env_config(example):
     ("base: tasks/bench.yaml\nlog: x.csv\nfree:\n  - {param: contact.dynamic_friction, lower: 0.1, upper: 0.4}\n",
      "not a valid plant"),
     ("base: tasks/bench.yaml\nlog: x.csv\nfrees: []\n", "unknown key"),
+    ("base: tasks/bench.yaml\nlog: x.csv\nfree:\n  - {param: contact.rolling_k0, lower: 1.0e-5, upper: 2.0e-4}\n"
+     "bootstrap: -2\n", "bootstrap = -2: an integer >= 0"),
+    ("base: tasks/bench.yaml\nlog: x.csv\nfree:\n  - {param: contact.rolling_k0, lower: 1.0e-5, upper: 2.0e-4}\n"
+     "bootstrap: 1\n", "at least 2 replicates"),
+    ("base: tasks/bench.yaml\nlog: x.csv\nfree:\n  - {param: contact.rolling_k0, lower: 1.0e-5, upper: 2.0e-4}\n"
+     "polish_starts: 0\n", "polish_starts = 0: an integer >= 1"),
 ])
 def test_bad_specs_are_refused_with_the_reason(tmp_path, text, match):
     from magnav_gym.config import ConfigError

@@ -20,13 +20,24 @@ sum of squares is a chi-square when the noise levels are right.
 The fit: differential evolution (``scipy.optimize.differential_evolution``, ``vectorized=True``) over
 the continuous free parameters, a whole population replayed as one batch of plants; the integer
 latency (if free) is profiled: every candidate is scored at its best latency. Then
-``scipy.optimize.least_squares`` (trust-region reflective, within the bounds) refines the best point at
-that latency, with a forward-difference Jacobian replayed as one batch. Its Jacobian gives the
-covariance s^2 (J^T J)^+ and the correlations; a parameter whose standard deviation exceeds
-``UNIDENTIFIED_REL`` of its value (or whose direction the data does not see at all) is reported as not
-identifiable, and pairs with |correlation| > ``TRADE_OFF_CORR`` as trading off. The latency's chi-square
-profile is reported; it is identified when the next best latency is worse by more than
-``LATENCY_DCHI2``.
+``scipy.optimize.least_squares`` (trust-region reflective, within the bounds) refines up to
+``polish_starts`` points (DE's best, the spec's start point, a scrambled Sobol design), each at
+its best latency, with a forward-difference Jacobian replayed as one batch (``SCREEN_NFEV`` evaluations
+from each, then to convergence from the ``FULL_POLISHES`` best end points); the lowest chi-square wins
+and the other minima are reported (the drive's oscillatory response makes chi-square multimodal in the
+coupling: with a single polish from DE's best, 2 of 12 synthetic logs ended 60 % off in a secondary
+basin). Its Jacobian J gives the covariance A+ B A+ (A = J^T J, B = J^T S J, S each channel's
+residual variance at the fit: right whether or not the spec's noise levels are the log's) and the
+correlations; a parameter whose standard deviation exceeds ``UNIDENTIFIED_REL`` of its value (or whose
+direction the data does not see at all) is reported as not identifiable, and pairs with |correlation| >
+``TRADE_OFF_CORR`` as trading off. A parameter the Jacobian does not see is scanned across its bounds
+(does it act anywhere?). The latency's chi-square profile is reported; it is identified when the next
+best latency is worse by more than ``LATENCY_DCHI2``.
+
+The Jacobian linearises: where chi-square is not a parabola in a parameter, its spread over noise
+realisations is wider. ``bootstrap: B`` (or ``--bootstrap B``) adds a parametric bootstrap: B synthetic
+logs (the fit's replay plus fresh noise at each channel's residual RMS), each refitted from scratch
+through the execution layer (``--backend ray`` fans them out); the verdict takes the larger uncertainty.
 
 Outputs (``--out``): ``calibration.json`` (values, standard deviations, correlations, latency profile,
 identifiability, optimiser records), ``report.md``, ``residuals.csv``, ``fit.png`` (measured against
@@ -55,6 +66,15 @@ OPTIONAL_COLUMNS = ("x_ref",)
 UNIDENTIFIED_REL = 0.5
 TRADE_OFF_CORR = 0.95
 LATENCY_DCHI2 = 10.0
+SCREEN_NFEV = 10  # least-squares evaluations from each start before the best ends are polished in full
+FULL_POLISHES = 2
+# the screening polish stops when chi2 changes by less than 1e-5 of itself (~0.01 at chi2 ~ 600, far below
+# the change of 1 that one standard deviation makes); the full polish goes to 1e-10, because a parameter
+# fitted to noise-free channels (the drive coupling to the encoders) is otherwise left off by more than its
+# std (measured: 0.16 % off against a 0.02 % std at 1e-5)
+SCREEN_TOL, FULL_TOL = 1e-5, 1e-10
+FULL_NFEV = 200  # a full polish that has not converged by then stops (chi2 decides between the ends)
+RANGE_SCAN = 17  # grid points of the scan of a parameter the Jacobian does not see
 LOST_PENALTY = 1e6  # added to a target fit's chi2 when a candidate loses an MO in any trial
 
 
@@ -140,10 +160,12 @@ class CalibrationSpec:
     popsize: int = 12
     maxiter: int = 40
     seed: int = 0
+    polish_starts: int = 8  # least-squares starts after DE (see calibrate)
+    bootstrap: int = 0  # parametric-bootstrap replicates (0: the Jacobian's uncertainty only)
     path: Path | None = None
 
 
-SPEC_KEYS = {"base", "log", "targets", "free", "noise", "popsize", "maxiter", "seed"}
+SPEC_KEYS = {"base", "log", "targets", "free", "noise", "popsize", "maxiter", "seed", "polish_starts", "bootstrap"}
 
 
 def example_spec() -> Path:
@@ -202,11 +224,14 @@ def load_spec(path: str | Path) -> CalibrationSpec:
     if bad or not all(isinstance(v, (int, float)) and v > 0 for v in noise.values()):
         raise ConfigError(f"{p}: noise: positive levels for x_cam (m), x_m (m), theta_m (rad); got {noise}")
     ints = {}
-    for k, lo in (("popsize", 4), ("maxiter", 1), ("seed", 0)):
+    for k, lo in (("popsize", 4), ("maxiter", 1), ("seed", 0), ("polish_starts", 1), ("bootstrap", 0)):
         v = raw.get(k, getattr(CalibrationSpec, k))
         if not isinstance(v, int) or isinstance(v, bool) or v < lo:
             raise ConfigError(f"{p}: {k} = {v!r}: an integer >= {lo}")
         ints[k] = v
+    if ints["bootstrap"] == 1:
+        raise ConfigError(f"{p}: bootstrap = 1: 0 (no bootstrap) or at least 2 replicates (20 or more for a 95 % "
+                          "interval worth reading)")
     spec = CalibrationSpec(str(raw["base"]), None if raw.get("log") is None else str(raw["log"]), tuple(free),
                            None if raw.get("targets") is None else str(raw["targets"]), noise, path=p, **ints)
     base_plant(spec)  # checks the parameter names and that the bounds make valid plants
@@ -299,29 +324,12 @@ def residuals(sim: dict, log: RunLog, latency: int, sigma: np.ndarray) -> np.nda
 
 
 # ----------------------------------------------------------------------------------------------- the fit
-def calibrate(spec_path: str | Path, out: str | Path | None = None, *, quiet: bool = False,
-              progress: bool = True) -> Path:
-    """Fit the spec's free parameters to its log; write the outputs of the module docstring."""
+def _fit_log(spec: CalibrationSpec, base: PlantParams, log: RunLog, sigma: np.ndarray, progress: bool = False):
+    """The log fit itself (DE, then the multi-start polish): a namespace of the fit and its helpers."""
+    from types import SimpleNamespace
+
     from scipy.optimize import differential_evolution, least_squares
 
-    from ..config import versions, write_run_record
-    from ..fileio import atomic_write_text, output_dir
-
-    t0 = time.perf_counter()
-    spec = load_spec(spec_path)
-    if spec.targets is not None:
-        return fit_metrics(spec, out, quiet=quiet, progress=progress)
-    if any(f.log_scale for f in spec.free):
-        raise ConfigError(f"{spec.path}: log_scale is for target-metric fits; a log fit searches linear bounds")
-    log = read_log(_resolve(spec, spec.log))
-    cfg = base_config(spec)
-    base = base_plant(spec)
-    if abs(np.diff(log.t).mean() - base.control_period) > 1e-6 * base.control_period + 1e-9:
-        raise UserInputError(f"the log's frame period {np.diff(log.t).mean():.6g} s differs from the base config's "
-                             f"camera period {base.control_period:.6g} s: set plant.sensor.camera_rate in the base "
-                             "config to the rig's camera rate")
-    outdir = output_dir(out, "calibrate")
-    sigma = _noise(spec, base)
     lat_free = [f for f in spec.free if f.integer]
     # the MO's start position is fitted too, within 5 camera sigmas of the first sample
     x0_free = FreeParam(X0, float(log.x_cam[0] - 5 * sigma[0]), float(log.x_cam[0] + 5 * sigma[0]),
@@ -354,34 +362,95 @@ def calibrate(spec_path: str | Path, out: str | Path | None = None, *, quiet: bo
         callback=_ticker(bar))
     if bar is not None:
         bar.close()
-    profile = chi2_all_lat(sim_of(de.x))[0]
-    latency = list(lat_range)[int(np.argmin(profile))]
-
-    def resid(x):
-        return residuals(sim_of(x), log, latency, sigma)[0]
-
     scale = hi - lo
 
-    def jac(x):
-        h = 1e-4 * scale
-        pts = np.vstack([x, x + np.diag(np.where(x + h <= hi, h, -h))])
-        r = residuals(sim_of(pts), log, latency, sigma)
-        steps = np.where(x + h <= hi, h, -h)
-        return ((r[1:] - r[0]) / steps[:, None]).T
+    def resid_at(latency):
+        return lambda x: residuals(sim_of(x), log, latency, sigma)[0]
 
-    ls = least_squares(resid, de.x, jac=jac, bounds=(lo, hi), x_scale=scale, method="trf", xtol=1e-10, ftol=1e-10)
+    def jac_at(latency):
+        def jac(x):
+            steps = np.where(x + 1e-4 * scale <= hi, 1e-4 * scale, -1e-4 * scale)
+            r = residuals(sim_of(np.vstack([x, x + np.diag(steps)])), log, latency, sigma)
+            return ((r[1:] - r[0]) / steps[:, None]).T
+        return jac
+
+    # The least-squares polish runs from several starts (DE's best, the spec's start point, a Sobol
+    # design over the bounds): the drive's response makes chi2 multimodal in the coupling, and DE's
+    # best can sit in a secondary basin. The lowest chi2 wins; the other minima are reported.
+    def polish(x, max_nfev, tol):
+        lat, ls = None, None
+        for _ in range(3):  # at the point's best latency, again if the polish moved it
+            best = list(lat_range)[int(np.argmin(chi2_all_lat(sim_of(x))[0]))]
+            if best == lat:
+                break
+            lat = best
+            ls = least_squares(resid_at(lat), x, jac=jac_at(lat), bounds=(lo, hi), x_scale=scale, method="trf",
+                               xtol=tol, ftol=tol, max_nfev=max_nfev)
+            x = ls.x
+        return {"chi2": float(np.sum(resid_at(lat)(x) ** 2)), "ls": ls, "latency": lat,
+                "profile": chi2_all_lat(sim_of(x))[0]}
+
+    # a short polish from every start, then a full one from the best ends
+    screened = sorted((polish(x, SCREEN_NFEV, SCREEN_TOL) for x in _polish_starts(de, lo, hi, starts, spec.polish_starts,
+                                                                      spec.seed)), key=lambda d: d["chi2"])
+    polished = [polish(d["ls"].x, FULL_NFEV, FULL_TOL) for d in screened[:FULL_POLISHES]] + screened[FULL_POLISHES:]
+    polished.sort(key=lambda d: d["chi2"])
+    ls, latency, profile = polished[0]["ls"], polished[0]["latency"], polished[0]["profile"]
     x_fit = ls.x
-    profile = chi2_all_lat(sim_of(x_fit))[0]
-    latency = list(lat_range)[int(np.argmin(profile))]
+    resid = resid_at(latency)
+    return SimpleNamespace(**{k: v for k, v in locals().items() if not k.startswith("_")})
+
+
+def calibrate(spec_path: str | Path, out: str | Path | None = None, *, quiet: bool = False,
+              progress: bool = True, bootstrap_replicates: int | None = None, backend=None) -> Path:
+    """Fit the spec's free parameters to its log; write the outputs of the module docstring."""
+    from ..config import versions, write_run_record
+    from ..fileio import atomic_write_text, output_dir
+
+    t0 = time.perf_counter()
+    spec = load_spec(spec_path)
+    if bootstrap_replicates is not None:
+        if bootstrap_replicates < 0:
+            raise UserInputError(f"--bootstrap {bootstrap_replicates}: a number of replicates >= 0")
+        spec = dataclasses.replace(spec, bootstrap=int(bootstrap_replicates))
+    if spec.targets is not None:
+        if spec.bootstrap:
+            raise ConfigError(f"{spec.path}: bootstrap resamples a log's noise; a target-metric fit has no log "
+                              "(drop bootstrap, or fit a log)")
+        return fit_metrics(spec, out, quiet=quiet, progress=progress)
+    if any(f.log_scale for f in spec.free):
+        raise ConfigError(f"{spec.path}: log_scale is for target-metric fits; a log fit searches linear bounds")
+    log = read_log(_resolve(spec, spec.log))
+    cfg = base_config(spec)
+    base = base_plant(spec)
+    if abs(np.diff(log.t).mean() - base.control_period) > 1e-6 * base.control_period + 1e-9:
+        raise UserInputError(f"the log's frame period {np.diff(log.t).mean():.6g} s differs from the base config's "
+                             f"camera period {base.control_period:.6g} s: set plant.sensor.camera_rate in the base "
+                             "config to the rig's camera rate")
+    outdir = output_dir(out, "calibrate")
+    sigma = _noise(spec, base)
+    fit = _fit_log(spec, base, log, sigma, progress)
+    cont, names, lo, hi, lat_range, lat_free, de, polished, ls, latency, profile, x_fit, resid, sim_of, \
+        evals, scale = (getattr(fit, k) for k in (
+            "cont", "names", "lo", "hi", "lat_range", "lat_free", "de", "polished", "ls", "latency", "profile",
+            "x_fit", "resid", "sim_of", "evals", "scale"))
+    minima = _distinct_minima(polished, names, lo, hi)
     r_fit = resid(x_fit)
     m, nfree = r_fit.size, len(x_fit)
     chi2 = float(np.sum(r_fit ** 2))
     s2 = chi2 / max(m - nfree, 1)
-    # one SVD of the Jacobian in bound-scaled units gives the covariance (pseudo-inverse) and the blind
-    # directions (a singular value below 1e-6 of the largest)
+    # The covariance of the estimator, a sandwich A+ B A+ (A = J^T J in the spec's noise units, B = J^T S J
+    # with S each channel's residual variance at the fit): the fit weighs the channels by the spec's noise
+    # levels, which need not be the log's. One global factor s^2 A+ (as before) let noise-free encoders pull
+    # s^2 to ~0.35 and understated the camera-fitted parameters' spread ~2x (the recovery study of
+    # benchmarks/bench_calibrate.py). One SVD of J in bound-scaled units also gives the blind directions
+    # (a singular value below 1e-6 of the largest).
     js = ls.jac * scale
     _, svs, vts = np.linalg.svd(js, full_matrices=False)
-    cov = s2 * (vts.T / np.where(svs > svs[0] * 1e-10, svs ** 2, np.inf)) @ vts * np.outer(scale, scale)
+    a_pinv = (vts.T / np.where(svs > svs[0] * 1e-10, svs ** 2, np.inf)) @ vts
+    row_var = np.repeat(np.mean(r_fit.reshape(3, log.frames) ** 2, axis=1), log.frames)
+    jw = js * np.sqrt(row_var)[:, None]
+    cov = a_pinv @ (jw.T @ jw) @ a_pinv * np.outer(scale, scale)
     std = np.sqrt(np.maximum(np.diag(cov), 0.0))
     blind = np.zeros(nfree, dtype=bool)
     for kk in range(nfree):
@@ -397,6 +466,30 @@ def calibrate(spec_path: str | Path, out: str | Path | None = None, *, quiet: bo
         ident = "no" if blind[i] or not rel < UNIDENTIFIED_REL else ("yes" if rel < 0.1 else "weakly")
         params[f.param] = {"value": float(x_fit[i]), "std": float(std[i]), "rel_std": float(rel),
                            "lower": f.lower, "upper": f.upper, "at_bound": at_bound, "identified": ident}
+    # A parameter the Jacobian does not see at the fit may still act elsewhere in its range (friction acts
+    # only when the MO slides): scan it across its bounds, the rest held at the fit, in one batch.
+    for i in np.flatnonzero(blind):
+        grid = np.linspace(lo[i], hi[i], RANGE_SCAN)
+        pts = np.repeat(x_fit[None], RANGE_SCAN, axis=0)
+        pts[:, i] = grid
+        d = np.sum(residuals(sim_of(pts), log, latency, sigma) ** 2, axis=1) - chi2
+        params[names[i]]["range_scan"] = {"max_dchi2": float(d.max()), "at": float(grid[int(np.argmax(d))]),
+                                          "acts": bool(d.max() > 1.0)}
+    boot = None
+    if spec.bootstrap:
+        boot = bootstrap(spec, x_fit, latency, sigma_rms(r_fit, sigma, log.frames), backend=backend,
+                         progress=progress)
+        for i, f in enumerate(cont):
+            col = boot["values"][:, i]
+            q = np.percentile(col, [2.5, 97.5])
+            pb = params[f.param]
+            # a robust spread (1.4826 MAD): a refit that ends in another basin widens the interval, not the std
+            pb["bootstrap"] = {"std": float(1.4826 * np.median(np.abs(col - np.median(col)))),
+                               "ci95": [float(q[0]), float(q[1])], "values": [float(v) for v in col]}
+            # the verdict takes the larger of the two uncertainties
+            rel = max(pb["rel_std"], pb["bootstrap"]["std"] / abs(pb["value"]) if pb["value"] else math.inf)
+            if pb["identified"] != "no":
+                pb["identified"] = "no" if not rel < UNIDENTIFIED_REL else ("yes" if rel < 0.1 else "weakly")
     trade = [(names[i], names[j], float(corr[i, j])) for i in range(nfree) for j in range(i + 1, nfree)
              if np.isfinite(corr[i, j]) and abs(corr[i, j]) > TRADE_OFF_CORR]
     lat_info = None
@@ -405,6 +498,8 @@ def calibrate(spec_path: str | Path, out: str | Path | None = None, *, quiet: bo
         gap = float(order[1] - order[0]) if len(order) > 1 else math.inf
         lat_info = {"value": int(latency), "profile_chi2": {int(L): float(c) for L, c in zip(lat_range, profile)},
                     "next_best_dchi2": gap, "identified": "yes" if gap > LATENCY_DCHI2 else "no"}
+        if boot is not None:
+            lat_info["bootstrap_same"] = float(np.mean(boot["latency"] == latency))
     nuisance = {X0: params.pop(X0)}
     values = {f.param: params[f.param]["value"] for f in cont if f.param != X0}
     if lat_free:
@@ -420,7 +515,11 @@ def calibrate(spec_path: str | Path, out: str | Path | None = None, *, quiet: bo
            "residual_rms": {k: float(np.sqrt(np.mean(v ** 2))) for k, v in
                                                 zip(("x_cam", "x_m", "theta_m"), np.split(r_fit * np.repeat(sigma, log.frames), 3))},
            "optimiser": {"de_generations": int(de.nit), "de_chi2": float(de.fun), "ls_status": int(ls.status),
-                         "ls_nfev": int(ls.nfev), "replayed_plants": evals["replayed_plants"]},
+                         "ls_nfev": int(sum(d["ls"].nfev for d in polished)), "ls_starts": len(polished),
+                         "replayed_plants": evals["replayed_plants"]},
+           "minima": minima,
+           "bootstrap": None if boot is None else {"replicates": len(boot["latency"]), "backend": boot["backend"],
+                                                   "noise_rms": boot["rms"].tolist()},
            "wall_seconds": time.perf_counter() - t0, "versions": versions()}
     atomic_write_text(outdir / "calibration.json", json.dumps(_finite_json(rep), indent=2, allow_nan=False))
     atomic_write_text(outdir / "calibrated.yaml", calibrated)
@@ -437,6 +536,88 @@ def calibrate(spec_path: str | Path, out: str | Path | None = None, *, quiet: bo
         print(md)
         print(f"wrote {outdir}/report.md, calibration.json, calibrated.yaml, residuals.csv, fit.png")
     return outdir
+
+
+def sigma_rms(r_fit: np.ndarray, sigma: np.ndarray, frames: int) -> np.ndarray:
+    """Each channel's residual RMS at the fit (m, m, rad): the noise levels the bootstrap resamples."""
+    return np.sqrt(np.mean((r_fit.reshape(3, frames) * sigma[:, None]) ** 2, axis=1))
+
+
+def bootstrap(spec: CalibrationSpec, x_fit: np.ndarray, latency: int, rms: np.ndarray, *, backend=None,
+              progress: bool = False) -> dict:
+    """Parametric bootstrap: ``spec.bootstrap`` synthetic logs, each the fitted model's replay with fresh
+    Gaussian noise of every channel's residual RMS, refitted from scratch (DE and polish, as the log). The
+    spread of the refits is the uncertainty the data and the whole fit procedure give, including what a
+    linearisation misses (a second basin, a parameter that acts in only part of its range). Replicate b's
+    noise comes from ``SeedSequence(spec.seed).spawn(B)[b]``; replicates fan out through ``backend`` (the
+    execution layer; default: this process)."""
+    from .execution import LocalBackend
+
+    units = [{"spec": str(spec.path), "x_fit": [float(v) for v in x_fit], "latency": int(latency),
+              "rms": [float(v) for v in rms], "replicate": b, "replicates": int(spec.bootstrap),
+              "overrides": {"popsize": spec.popsize, "maxiter": spec.maxiter, "polish_starts": spec.polish_starts}}
+             for b in range(spec.bootstrap)]
+    be = backend or LocalBackend()
+    bar = _bar(len(units), "calibrate (bootstrap refits)", progress)
+    res = {}
+    try:
+        for u, r in be.map(_bootstrap_unit, units):
+            res[u["replicate"]] = r
+            if bar is not None:
+                bar.update(1)
+    finally:
+        if bar is not None:
+            bar.close()
+    order = sorted(res)
+    return {"values": np.array([res[b]["x"] for b in order]), "latency": np.array([res[b]["latency"] for b in order]),
+            "rms": np.asarray(rms), "backend": be.name}
+
+
+def _bootstrap_unit(unit: dict) -> dict:
+    """One bootstrap replicate (a unit of the execution layer: plain data in, plain data out)."""
+    spec = dataclasses.replace(load_spec(unit["spec"]), **unit["overrides"])
+    log = read_log(_resolve(spec, spec.log))
+    base = base_plant(spec)
+    names = [f.param for f in spec.free if not f.integer] + [X0]
+    sim = replay(base, names, np.array([unit["x_fit"]]), log)
+    seq = np.random.SeedSequence(spec.seed).spawn(unit["replicates"])[unit["replicate"]]
+    rng = np.random.default_rng(seq)
+    k, rms = log.frames, unit["rms"]
+    idx = np.maximum(np.arange(k) - int(unit["latency"]), 0)
+    synth = dataclasses.replace(log, x_cam=sim["x"][0, idx] + rng.normal(0.0, rms[0], k),
+                                x_m=sim["x_m"][0] + rng.normal(0.0, rms[1], k),
+                                theta_m=sim["theta_m"][0] + rng.normal(0.0, rms[2], k))
+    fit = _fit_log(spec, base, synth, _noise(spec, base))
+    return {"x": [float(v) for v in fit.x_fit], "latency": int(fit.latency)}
+
+
+def _polish_starts(de, lo, hi, starts, n: int, seed: int) -> list[np.ndarray]:
+    """``n`` least-squares starts: DE's best, the spec's start point (when every parameter has one), then
+    points of a scrambled Sobol sequence over the bounds (seeded), so that every basin wider than about
+    1/n of the box gets a start of its own whatever DE converged to."""
+    from scipy.stats import qmc
+
+    chosen = [np.asarray(de.x, dtype=float)]
+    if all(v is not None for v in starts) and n > 1:
+        chosen.append(np.asarray(starts, dtype=float))
+    k = n - len(chosen)
+    if k > 0:
+        u = qmc.Sobol(len(lo), scramble=True, seed=seed).random(1 << max(int(np.ceil(np.log2(k))), 0))[:k]
+        chosen += list(lo + u * (hi - lo))
+    return chosen
+
+
+def _distinct_minima(polished: list[dict], names: list[str], lo, hi) -> list[dict]:
+    """The polish's end points, best first, one per minimum: points within 1 % of the bound ranges, or
+    with the same chi2 to 1e-6 (they differ only where the data is blind), are one minimum."""
+    out: list[dict] = []
+    for d in polished:
+        x = d["ls"].x
+        if any(np.max(np.abs(x - np.array(list(m["values"].values()))) / (hi - lo)) < 0.01
+               or abs(d["chi2"] - m["chi2"]) <= 1e-6 * m["chi2"] for m in out):
+            continue
+        out.append({"chi2": d["chi2"], "latency": int(d["latency"]), "values": dict(zip(names, map(float, x)))})
+    return out
 
 
 def _finite_json(o):
@@ -476,16 +657,37 @@ def _calibrated_config(cfg, values: dict) -> str:
 
 
 def _report_md(rep: dict) -> str:
+    boot = rep.get("bootstrap")
     md = ["# magnav calibrate", "", f"Log {rep['log']} ({rep['frames']} frames), spec {rep['spec']}.", "",
-          "| parameter | fitted | std | rel. std | bounds | identified |", "|---|---|---|---|---|---|"]
+          "| parameter | fitted | std | rel. std | " + ("bootstrap rel. std | bootstrap 95 % | " if boot else "")
+          + "bounds | identified |", "|---|---|---|---|" + ("---|---|" if boot else "") + "---|---|"]
     for k, p in rep["parameters"].items():
         rel = f"{100 * p['rel_std']:.2f} %" if math.isfinite(p["rel_std"]) else "unbounded"
-        md.append(f"| {k} | {p['value']:.6g} | {p['std']:.3g} | {rel} | "
+        bcol = ""
+        if boot:
+            b = p["bootstrap"]
+            bcol = (f"{100 * b['std'] / abs(p['value']):.2f} % | " if p["value"] else "- | ") + \
+                f"[{b['ci95'][0]:.4g}, {b['ci95'][1]:.4g}] | "
+        md.append(f"| {k} | {p['value']:.6g} | {p['std']:.3g} | {rel} | {bcol}"
                   f"[{p['lower']:g}, {p['upper']:g}]{' (at bound)' if p['at_bound'] else ''} | {p['identified']} |")
     lat = rep["latency"]
     if lat:
-        md.append(f"| sensor.latency_frames | {lat['value']} | - | - | profiled | {lat['identified']} "
-                  f"(next best chi2 +{lat['next_best_dchi2']:.3g}) |")
+        same = f"; the same in {100 * lat['bootstrap_same']:.0f} % of the refits" if "bootstrap_same" in lat else ""
+        md.append(f"| sensor.latency_frames | {lat['value']} | - | - | " + ("- | - | " if boot else "") +
+                  f"profiled | {lat['identified']} (next best chi2 +{lat['next_best_dchi2']:.3g}{same}) |")
+    for k, p in rep["parameters"].items():
+        sc = p.get("range_scan")
+        if sc and sc["acts"]:
+            md += ["", f"{k}: the Jacobian does not see it at the fit, but it acts in part of its range (chi2 "
+                   f"+{sc['max_dchi2']:.3g} at {sc['at']:.4g}, the rest held at the fit). The other parameters can "
+                   "trade off with it there: fix it, narrow its bounds, or run the bootstrap (`bootstrap: 20`) "
+                   "before trusting their uncertainties."]
+    if boot:
+        md += ["", f"Bootstrap: {boot['replicates']} synthetic logs (the fit's replay plus fresh noise at each "
+               "channel's residual RMS), each refitted from scratch; its spread includes what the Jacobian's "
+               "linearisation misses. Its std is robust (1.4826 x the median absolute deviation); its 95 % "
+               "interval (percentiles) also holds refits that ended in another basin. The verdict uses the "
+               "larger of the Jacobian's and the bootstrap's std."]
     x0 = rep["nuisance"][X0]
     md += ["", f"Nuisance: the MO's start position {x0['value'] * 1e3:.4f} ± {x0['std'] * 1e3:.4f} mm (fitted with the "
            "rest; the log has only a noisy camera sample of it)."]
@@ -497,10 +699,23 @@ def _report_md(rep: dict) -> str:
     if rep["trade_offs"]:
         md += ["", "Parameters that trade off (|correlation| > 0.95): " +
                "; ".join(f"{a} and {b} ({c:+.3f})" for a, b, c in rep["trade_offs"]) + "."]
+    mins = rep.get("minima") or []
+    if len(mins) > 1:
+        best = mins[0]["values"]
+        other = []
+        for m in mins[1:]:
+            moved = sorted(((abs(v / best[k] - 1.0) if best[k] else abs(v), k, v) for k, v in m["values"].items()
+                            if k != X0), reverse=True)[:2]
+            other.append(f"chi2 +{m['chi2'] - mins[0]['chi2']:.3g} at " + ", ".join(f"{k} {v:.4g}" for _, k, v in moved))
+        md += ["", f"Other local minima (least squares from {rep['optimiser']['ls_starts']} starts; the fit is the "
+               "lowest): " + "; ".join(other) + ". A small chi2 gap means a second parameter set explains the log "
+               "almost as well: check it before trusting the fit."]
     md += ["", f"Identified: rel. std < 10 % yes, < {100 * UNIDENTIFIED_REL:.0f} % weakly, otherwise no (the data "
-           "cannot pin it down; its fitted value is arbitrary within the bounds). Optimiser: "
+           "cannot pin it down; its fitted value is arbitrary within the bounds). The std linearises chi2 at "
+           "the fit; where chi2 is not a parabola the spread over noise is wider (run with `--bootstrap 20`). "
+           "Optimiser: "
            f"{rep['optimiser']['de_generations']} DE generations, {rep['optimiser']['ls_nfev']} least-squares "
-           f"steps, {rep['optimiser']['replayed_plants']} plants replayed in {rep['wall_seconds']:.1f} s."]
+           f"evaluations from {rep['optimiser']['ls_starts']} starts, {rep['optimiser']['replayed_plants']} plants replayed in {rep['wall_seconds']:.1f} s."]
     return "\n".join(md) + "\n"
 
 
@@ -721,6 +936,44 @@ def _metrics_md(rep: dict) -> str:
     md += ["",
            f"{rep['episodes']} closed-loop episodes, {rep['de_generations']} DE generations, {rep['wall_seconds']:.0f} s."]
     return "\n".join(md) + "\n"
+
+
+def recovery_study(n: int, *, backend=None, progress: bool = True) -> list[dict]:
+    """How well the shipped example spec recovers ``EXAMPLE_HIDDEN`` over ``n`` noise realisations: the
+    example run regenerated with episode seeds 0..n-1 (the camera noise and the plant's start differ), each
+    fitted as the example is. Per fit and parameter: the relative error and the Jacobian's relative std.
+    This is what the uncertainties of a single fit should be judged against."""
+    from .execution import LocalBackend
+
+    be = backend or LocalBackend()
+    bar = _bar(n, "calibrate (recovery fits)", progress)
+    rows = []
+    try:
+        for _, r in be.map(_recovery_unit, [{"seed": s} for s in range(n)]):
+            rows.append(r)
+            if bar is not None:
+                bar.update(1)
+    finally:
+        if bar is not None:
+            bar.close()
+    return sorted(rows, key=lambda r: r["seed"])
+
+
+def _recovery_unit(unit: dict) -> dict:
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as d:
+        log = make_example_log(Path(d) / "log.csv", seed=int(unit["seed"]))
+        spec = Path(d) / "spec.yaml"
+        spec.write_text(example_spec().read_text().replace("log: example_log.csv", f"log: {log}"))
+        rep = json.loads((calibrate(spec, out=Path(d) / "fit", quiet=True, progress=False)
+                          / "calibration.json").read_text())
+    out = {"seed": int(unit["seed"]), "latency": rep["latency"]["value"], "wall_seconds": rep["wall_seconds"]}
+    for k, v in EXAMPLE_HIDDEN.items():
+        if k in rep["parameters"]:
+            p = rep["parameters"][k]
+            out[k] = {"error": p["value"] / v - 1.0, "rel_std": p["rel_std"], "identified": p["identified"]}
+    return out
 
 
 # ----------------------------------------------------------------------------------------------- example
