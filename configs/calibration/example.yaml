@@ -14,3 +14,5 @@ noise: {x_cam: 5.0e-5, x_m: 1.0e-5, theta_m: 1.0e-3}
 popsize: 10
 maxiter: 30
 seed: 0
+# polish_starts: 8   # least-squares starts after DE (default 8)
+# bootstrap: 20      # parametric-bootstrap refits (default 0; or --bootstrap 20 on the command line)

@@ -398,7 +398,9 @@ def _fit_log(spec: CalibrationSpec, base: PlantParams, log: RunLog, sigma: np.nd
     ls, latency, profile = polished[0]["ls"], polished[0]["latency"], polished[0]["profile"]
     x_fit = ls.x
     resid = resid_at(latency)
-    return SimpleNamespace(**{k: v for k, v in locals().items() if not k.startswith("_")})
+    return SimpleNamespace(cont=cont, names=names, lo=lo, hi=hi, scale=scale, lat_range=lat_range, lat_free=lat_free,
+                           de=de, polished=polished, ls=ls, latency=latency, profile=profile, x_fit=x_fit,
+                           resid=resid, sim_of=sim_of, evals=evals)
 
 
 def calibrate(spec_path: str | Path, out: str | Path | None = None, *, quiet: bool = False,
