@@ -182,3 +182,8 @@ def test_target_metrics_fit_recovers_a_hidden_latency(tmp_path):
         bad = tmp_path / "bad.yaml"
         bad.write_text(spec0.read_text() + "log: x.csv\n")
         C.load_spec(bad)
+    boot = tmp_path / "boot.yaml"
+    boot.write_text(spec0.read_text() + "bootstrap: 2\n")
+    with pytest.raises(Exception, match="a target-metric fit has no log"):
+        C.calibrate(boot, out=tmp_path / "boot", quiet=True, progress=False)
+    assert not (tmp_path / "boot").exists()  # refused before anything is written
