@@ -238,6 +238,11 @@ def load_spec(path: str | Path) -> CalibrationSpec:
     return spec
 
 
+def _continuous(spec: CalibrationSpec) -> list[FreeParam]:
+    """The continuous free parameters, in the spec's order (the order of every fitted vector)."""
+    return [f for f in spec.free if not f.integer]
+
+
 def _resolve(spec: CalibrationSpec, rel: str) -> Path:
     q = Path(rel)
     return q if q.is_absolute() or spec.path is None else (spec.path.parent / q)
@@ -334,7 +339,7 @@ def _fit_log(spec: CalibrationSpec, base: PlantParams, log: RunLog, sigma: np.nd
     # the MO's start position is fitted too, within 5 camera sigmas of the first sample
     x0_free = FreeParam(X0, float(log.x_cam[0] - 5 * sigma[0]), float(log.x_cam[0] + 5 * sigma[0]),
                         float(log.x_cam[0]))
-    cont = [f for f in spec.free if not f.integer] + [x0_free]
+    cont = _continuous(spec) + [x0_free]
     names = [f.param for f in cont]
     lat_range = (range(int(round(lat_free[0].lower)), int(round(lat_free[0].upper)) + 1) if lat_free
                  else [base.sensor.latency_frames])
@@ -479,7 +484,7 @@ def calibrate(spec_path: str | Path, out: str | Path | None = None, *, quiet: bo
                                           "acts": bool(d.max() > 1.0)}
     boot = None
     if spec.bootstrap:
-        boot = bootstrap(spec, x_fit, latency, sigma_rms(r_fit, sigma, log.frames), backend=backend,
+        boot = bootstrap(spec, x_fit, latency, _channel_rms(r_fit, sigma, log.frames), backend=backend,
                          progress=progress)
         for i, f in enumerate(cont):
             col = boot["values"][:, i]
@@ -540,7 +545,7 @@ def calibrate(spec_path: str | Path, out: str | Path | None = None, *, quiet: bo
     return outdir
 
 
-def sigma_rms(r_fit: np.ndarray, sigma: np.ndarray, frames: int) -> np.ndarray:
+def _channel_rms(r_fit: np.ndarray, sigma: np.ndarray, frames: int) -> np.ndarray:
     """Each channel's residual RMS at the fit (m, m, rad): the noise levels the bootstrap resamples."""
     return np.sqrt(np.mean((r_fit.reshape(3, frames) * sigma[:, None]) ** 2, axis=1))
 
@@ -553,26 +558,32 @@ def bootstrap(spec: CalibrationSpec, x_fit: np.ndarray, latency: int, rms: np.nd
     linearisation misses (a second basin, a parameter that acts in only part of its range). Replicate b's
     noise comes from ``SeedSequence(spec.seed).spawn(B)[b]``; replicates fan out through ``backend`` (the
     execution layer; default: this process)."""
-    from .execution import LocalBackend
-
     units = [{"spec": str(spec.path), "x_fit": [float(v) for v in x_fit], "latency": int(latency),
               "rms": [float(v) for v in rms], "replicate": b, "replicates": int(spec.bootstrap),
               "overrides": {"popsize": spec.popsize, "maxiter": spec.maxiter, "polish_starts": spec.polish_starts}}
              for b in range(spec.bootstrap)]
+    res, name = _fan_out(_bootstrap_unit, units, backend, "calibrate (bootstrap refits)", progress)
+    return {"values": np.array([r["x"] for r in res]), "latency": np.array([r["latency"] for r in res]),
+            "rms": np.asarray(rms), "backend": name}
+
+
+def _fan_out(fn, units: list[dict], backend, desc: str, progress: bool) -> tuple[list, str]:
+    """``fn`` over ``units`` through the execution layer (default: this process) with a progress bar; the
+    results in the order of ``units`` whatever order they finish in, and the backend's name."""
+    from .execution import LocalBackend
+
     be = backend or LocalBackend()
-    bar = _bar(len(units), "calibrate (bootstrap refits)", progress)
-    res = {}
+    bar = _bar(len(units), desc, progress)
+    done = {}
     try:
-        for u, r in be.map(_bootstrap_unit, units):
-            res[u["replicate"]] = r
+        for u, r in be.map(fn, units):
+            done[json.dumps(u, sort_keys=True)] = r
             if bar is not None:
                 bar.update(1)
     finally:
         if bar is not None:
             bar.close()
-    order = sorted(res)
-    return {"values": np.array([res[b]["x"] for b in order]), "latency": np.array([res[b]["latency"] for b in order]),
-            "rms": np.asarray(rms), "backend": be.name}
+    return [done[json.dumps(u, sort_keys=True)] for u in units], be.name
 
 
 def _bootstrap_unit(unit: dict) -> dict:
@@ -580,7 +591,7 @@ def _bootstrap_unit(unit: dict) -> dict:
     spec = dataclasses.replace(load_spec(unit["spec"]), **unit["overrides"])
     log = read_log(_resolve(spec, spec.log))
     base = base_plant(spec)
-    names = [f.param for f in spec.free if not f.integer] + [X0]
+    names = [f.param for f in _continuous(spec)] + [X0]
     sim = replay(base, names, np.array([unit["x_fit"]]), log)
     seq = np.random.SeedSequence(spec.seed).spawn(unit["replicates"])[unit["replicate"]]
     rng = np.random.default_rng(seq)
@@ -835,7 +846,7 @@ def fit_metrics(spec: CalibrationSpec, out=None, *, quiet: bool = False, progres
     cfg = base_config(spec)
     outdir = output_dir(out, "calibrate")
     lat_free = [f for f in spec.free if f.integer]
-    cont = [f for f in spec.free if not f.integer]
+    cont = _continuous(spec)
     lat_range = (list(range(int(round(lat_free[0].lower)), int(round(lat_free[0].upper)) + 1)) if lat_free
                  else [cfg.plant.sensor.latency_frames])
     lo = np.array([math.log10(f.lower) if f.log_scale else f.lower for f in cont])
@@ -945,20 +956,8 @@ def recovery_study(n: int, *, backend=None, progress: bool = True) -> list[dict]
     example run regenerated with episode seeds 0..n-1 (the camera noise and the plant's start differ), each
     fitted as the example is. Per fit and parameter: the relative error and the Jacobian's relative std.
     This is what the uncertainties of a single fit should be judged against."""
-    from .execution import LocalBackend
-
-    be = backend or LocalBackend()
-    bar = _bar(n, "calibrate (recovery fits)", progress)
-    rows = []
-    try:
-        for _, r in be.map(_recovery_unit, [{"seed": s} for s in range(n)]):
-            rows.append(r)
-            if bar is not None:
-                bar.update(1)
-    finally:
-        if bar is not None:
-            bar.close()
-    return sorted(rows, key=lambda r: r["seed"])
+    return _fan_out(_recovery_unit, [{"seed": s} for s in range(n)], backend, "calibrate (recovery fits)",
+                    progress)[0]
 
 
 def _recovery_unit(unit: dict) -> dict:
