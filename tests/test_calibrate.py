@@ -38,10 +38,15 @@ def test_hidden_parameters_are_recovered_and_the_blind_one_is_reported(example):
     p = rep["parameters"]
     hidden = C.EXAMPLE_HIDDEN
     assert rep["latency"]["value"] == hidden["sensor.latency_frames"] and rep["latency"]["identified"] == "yes"
-    for k in ("contact.rolling_k0", "drive.coupling", "fluid.drag_coefficient"):
+    # the hidden set (friction, rolling resistance, drive coupling, latency): within 5 %, latency exact
+    for k in ("contact.rolling_k0", "drive.coupling"):
         err = abs(p[k]["value"] / hidden[k] - 1.0)
-        # within 5 %, or within 3 standard deviations where the data's own precision is coarser than that
-        assert p[k]["identified"] == "yes" and err < max(0.05, 3 * p[k]["rel_std"]), (k, p[k], err)
+        assert p[k]["identified"] == "yes" and err < 0.05, (k, p[k], err)
+    # the drag coefficient, freed as well: this log pins it only to ~6 % (1 sd; 12 noise realisations: RMS
+    # error 7.6 %), so it must come out within 3 of its own standard deviations, and that std must say so
+    k = "fluid.drag_coefficient"
+    err = abs(p[k]["value"] / hidden[k] - 1.0)
+    assert 0.02 < p[k]["rel_std"] < 0.1 and err < 3 * p[k]["rel_std"], (k, p[k], err)
     # Profile P's MO rolls and never slides: k_frD does not act, and the fit must say so
     assert p["contact.dynamic_friction"]["identified"] == "no" and p["contact.dynamic_friction"]["std"] is None
     assert p["contact.dynamic_friction"]["range_scan"]["acts"] is False  # nowhere in its bounds
