@@ -1,7 +1,8 @@
-# Training env of the shipped SAC: configs/env/train_general.yaml (the same references, plant and sensing
-# randomisation and interface as the shipped PPO) with a 4x heavier normal-force weight (w_N = 20): with the
-# PPO recipe's w_N = 5, SAC settled at a normal load no lower than mode 3's (NMax ~1.0-1.1 uN after 1.5M
-# steps, single-seed runs S4 vs S5 in agents/policies/sac/README.md).
+# Training env of the SAC recipe (configs/agents/sac.yaml): configs/env/train_general.yaml (the same
+# references, plant and sensing randomisation and interface as the shipped PPO) with a 4x heavier
+# normal-force weight (w_N = 20): with the PPO recipe's w_N = 5, SAC settled at a normal load no lower than
+# mode 3's (NMax ~1.0-1.1 uN after 1.5M steps; single-seed runs, the README's SAC paragraph).
+# SAC is not shipped: see that paragraph.
 profile: P
 scenario: train_mix
 action:
