@@ -39,6 +39,32 @@ def test_training_config_never_draws_a_test_family():
     assert any("chirp" in p for p in check_split(su, leaky))
 
 
+def test_every_shipped_recipe_carries_its_provenance_and_never_trained_on_a_test_family():
+    """Each shipped benchmark recipe: every seed's weights, statistics, training env, command and timing,
+    a shipped seed among them, and a training env that the suite's split holds the test tasks out of."""
+    import json
+
+    import yaml
+
+    from magnav_gym.experiments.benchmark import shipped_recipes
+
+    recipes = shipped_recipes()
+    assert "ppo" in recipes
+    su = load_suite()
+    for name, root in recipes.items():
+        rec = json.loads((root / "recipe.json").read_text())
+        assert len(rec["seeds"]) >= 5 and rec["shipped_seed"] in rec["seeds"], name
+        for s in rec["seeds"]:
+            d = root / "seeds" / f"seed{s}"
+            for f in ("model.zip", "vecnormalize.json", "env.yaml", "run.yaml", "train.json", "curve.csv"):
+                assert (d / f).stat().st_size > 0, (name, s, f)
+            run = yaml.safe_load((d / "run.yaml").read_text())
+            assert run["seeds"]["seed"] == s and run["train"]["seed"] == s, (name, s)
+            assert {"torch", "stable-baselines3", "magnav-gym"} <= set(run["versions"]) and run["argv"], (name, s)
+            assert json.loads((d / "train.json").read_text())["wall_seconds_this_run"] > 0
+            assert check_split(su, make_config(d / "env.yaml")) == [], (name, s)
+
+
 def test_every_interface_faces_the_same_plants_references_and_noise():
     from magnav_gym.envs.vector_env import MagNavVectorEnv
 
