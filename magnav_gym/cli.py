@@ -152,7 +152,7 @@ def main(argv: list[str] | None = None) -> int:
     t.add_argument("--threads", type=int, default=1, help="torch threads (1 is fastest for these MLPs)")
     c = sub.add_parser("compare", help="named controllers on the Table 4, Monte Carlo and robustness tasks "
                        "(magnav benchmark restricted to them)")
-    c.add_argument("--policies", default="mode1,mode2,mode3,ppo", help="comma-separated names or .zip paths")
+    c.add_argument("--policies", default="mode1,mode2,mode3,ppo,sac", help="comma-separated names or .zip paths")
     c.add_argument("--trials", type=int, default=500, help="trials per setting")
     c.add_argument("--seed", type=int, default=7, help="Monte Carlo seed of the trial seeds")
     c.add_argument("--out", default=None, help="output folder (default results/benchmark-<time>)")

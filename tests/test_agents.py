@@ -112,11 +112,12 @@ def test_rl_zoo3_train_enjoy_optimize_and_evaluate(tmp_path):
     assert r["summary"]["Er"]["n"] == 2
 
 
-def test_shipped_ppo_policy_evaluates_by_name(tmp_path):
+@pytest.mark.parametrize("name", ["ppo", "sac"])
+def test_shipped_policy_evaluates_by_name(name, tmp_path):
     from magnav_gym.experiments.evaluate import evaluate, shipped_policies
 
-    assert "ppo" in shipped_policies()
-    res = evaluate("ppo", episodes=2, seed=7, out=str(tmp_path / "ev"), overrides={"scenario.horizon": 1.0},
+    assert name in shipped_policies()
+    res = evaluate(name, episodes=2, seed=7, out=str(tmp_path / "ev"), overrides={"scenario.horizon": 1.0},
                    progress=False, quiet=True)
     assert res["summary"]["NMax"]["n"] == 2 and res["terminated"] == 0
 

@@ -1,8 +1,9 @@
-# Training env of the SAC recipe (configs/agents/sac.yaml): configs/env/train_general.yaml (the same
-# references, plant and sensing randomisation and interface as the shipped PPO) with a 4x heavier
-# normal-force weight (w_N = 20): with the PPO recipe's w_N = 5, SAC settled at a normal load no lower than
-# mode 3's (NMax ~1.0-1.1 uN after 1.5M steps; single-seed runs, the README's SAC paragraph).
-# SAC is not shipped: see that paragraph.
+# Training env of the shipped SAC (configs/agents/sac.yaml): configs/env/train_general.yaml (the same
+# references, plant and sensing randomisation and interface as the shipped PPO) with a 2x heavier
+# normal-force weight (w_N = 10). Single-seed probes (agents/policies/sac/README.md): with PPO's w_N = 5
+# SAC settled at a normal load no lower than mode 3's (NMax ~1.0-1.1 uN after 1.5M steps); with w_N = 20
+# it loaded the wall least but tracked worse than mode 3 on the slow references (bench, transit,
+# triangle, point-to-point).
 profile: P
 scenario: train_mix
 action:
@@ -14,7 +15,7 @@ observation:
 termination:
   initial_theta: 1.4
 reward:
-  normal_weight: 20.0
+  normal_weight: 10.0
   lost_weight: 50.0
 randomization:
   perturbations:

@@ -15,7 +15,7 @@ from .benchmark import benchmark
 TASKS = ("table4", "monte_carlo", "robustness")
 
 
-def compare(policies=("mode1", "mode2", "mode3", "ppo"), trials: int = 500, seed: int = 7,
+def compare(policies=("mode1", "mode2", "mode3", "ppo", "sac"), trials: int = 500, seed: int = 7,
             out: str | None = None, progress: bool = True, quiet: bool = False, backend=None) -> Path:
     from .evaluate import shipped_policies
 
