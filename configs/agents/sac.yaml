@@ -1,9 +1,10 @@
-# SAC on MagNav-v0, rl_zoo3 format (see ppo.yaml). Where the time goes on this machine
-# (benchmarks/bench_training.py): a gradient step costs 11-43 ms whatever the width (torch's per-op
-# overhead on these small MLPs; the machine's load varies it) and the batched env is far cheaper, so the update-to-data ratio sets
-# the speed: 32 envs with one gradient step per vector step (a ratio of 1/32) ran at 1 290-1 390
-# env-steps/s, 2M steps in 24-26 min per seed (two seeds at a time, one core each). The entropy coefficient starts at
-# 0.05 (auto-tuned from there): from 1.0, SAC's wide exploration settled on high-load tracking first.
+# SAC on MagNav-v0, rl_zoo3 format (see ppo.yaml); the shipped `sac` (agents/policies/sac/README.md).
+# Where the time goes on this machine (benchmarks/bench_training.py): a gradient step costs 11-43 ms
+# whatever the width (torch's per-op overhead on these small MLPs; the machine's load varies it) and the
+# batched env is far cheaper, so the update-to-data ratio sets the speed: 32 envs with one gradient step
+# per vector step (a ratio of 1/32) ran at 1 290-1 390 env-steps/s, 2M steps in 24-26 min per seed (two
+# seeds at a time, one core each). The entropy coefficient starts at 0.05 (auto-tuned from there): from
+# 1.0, SAC's wide exploration settled on high-load tracking first.
 MagNav-v0:
   env_kwargs:
     config: configs/env/train_general_sac.yaml
