@@ -63,7 +63,7 @@ from .benchmark import _bar
 
 LOG_COLUMNS = ("t", "x_cam", "x_m", "theta_m", "x_m_cmd", "theta_cmd")
 OPTIONAL_COLUMNS = ("x_ref",)
-UNIDENTIFIED_REL = 0.5
+IDENTIFIED_REL, UNIDENTIFIED_REL = 0.1, 0.5  # relative std: below the first 'yes', below the second 'weakly'
 TRADE_OFF_CORR = 0.95
 LATENCY_DCHI2 = 10.0
 SCREEN_NFEV = 10  # least-squares evaluations from each start before the best ends are polished in full
@@ -470,7 +470,7 @@ def calibrate(spec_path: str | Path, out: str | Path | None = None, *, quiet: bo
     for i, f in enumerate(cont):
         rel = std[i] / abs(x_fit[i]) if x_fit[i] != 0 else math.inf
         at_bound = bool(min(x_fit[i] - lo[i], hi[i] - x_fit[i]) < 1e-6 * scale[i])
-        ident = "no" if blind[i] or not rel < UNIDENTIFIED_REL else ("yes" if rel < 0.1 else "weakly")
+        ident = "no" if blind[i] else _verdict(rel)
         params[f.param] = {"value": float(x_fit[i]), "std": float(std[i]), "rel_std": float(rel),
                            "lower": f.lower, "upper": f.upper, "at_bound": at_bound, "identified": ident}
     # A parameter the Jacobian does not see at the fit may still act elsewhere in its range (friction acts
@@ -496,7 +496,7 @@ def calibrate(spec_path: str | Path, out: str | Path | None = None, *, quiet: bo
             # the verdict takes the larger of the two uncertainties
             rel = max(pb["rel_std"], pb["bootstrap"]["std"] / abs(pb["value"]) if pb["value"] else math.inf)
             if pb["identified"] != "no":
-                pb["identified"] = "no" if not rel < UNIDENTIFIED_REL else ("yes" if rel < 0.1 else "weakly")
+                pb["identified"] = _verdict(rel)
     trade = [(names[i], names[j], float(corr[i, j])) for i in range(nfree) for j in range(i + 1, nfree)
              if np.isfinite(corr[i, j]) and abs(corr[i, j]) > TRADE_OFF_CORR]
     lat_info = None
@@ -543,6 +543,11 @@ def calibrate(spec_path: str | Path, out: str | Path | None = None, *, quiet: bo
         print(md)
         print(f"wrote {outdir}/report.md, calibration.json, calibrated.yaml, residuals.csv, fit.png")
     return outdir
+
+
+def _verdict(rel: float) -> str:
+    """Identifiability from a relative standard deviation (the report's footnote states the thresholds)."""
+    return "no" if not rel < UNIDENTIFIED_REL else ("yes" if rel < IDENTIFIED_REL else "weakly")
 
 
 def _channel_rms(r_fit: np.ndarray, sigma: np.ndarray, frames: int) -> np.ndarray:
@@ -723,7 +728,8 @@ def _report_md(rep: dict) -> str:
         md += ["", f"Other local minima (least squares from {rep['optimiser']['ls_starts']} starts; the fit is the "
                "lowest): " + "; ".join(other) + ". A small chi2 gap means a second parameter set explains the log "
                "almost as well: check it before trusting the fit."]
-    md += ["", f"Identified: rel. std < 10 % yes, < {100 * UNIDENTIFIED_REL:.0f} % weakly, otherwise no (the data "
+    md += ["", f"Identified: rel. std < {100 * IDENTIFIED_REL:.0f} % yes, < {100 * UNIDENTIFIED_REL:.0f} % weakly, "
+           "otherwise no (the data "
            "cannot pin it down; its fitted value is arbitrary within the bounds). The std linearises chi2 at "
            "the fit; where chi2 is not a parabola the spread over noise is wider (run with `--bootstrap 20`). "
            "Optimiser: "
