@@ -320,13 +320,12 @@ def sweep_units(task: Task, seeds: list[int], quick: bool) -> list[dict]:
 def mode3_sweep(task: Task, seeds: list[int], quick: bool = False, progress: bool = False, backend=None
                 ) -> dict[str, np.ndarray]:
     """Mean Er and NMax of every Figure-9 tuning of mode 3 over ``seeds``."""
-    from .execution import LocalBackend
+    from .execution import ordered_map
     from .units import rollout_unit
 
     ns, kf = _sweep_grid(quick)
-    got = {u["sweep_first"]: (u, r) for u, r in (backend or LocalBackend()).map(rollout_unit,
-                                                                              sweep_units(task, seeds, quick))}
-    return _sweep_result(ns, kf, [got[j] for j in sorted(got)])
+    units = sweep_units(task, seeds, quick)
+    return _sweep_result(ns, kf, list(zip(units, ordered_map(backend, rollout_unit, units))))
 
 
 def _sweep_result(ns, kf, parts) -> dict[str, np.ndarray]:
@@ -370,11 +369,10 @@ def benchmark(learned: dict[str, str | Path] | None = None, *, scripted=SCRIPTED
     else:
         outdir = output_dir(out, "benchmark-quick" if quick else "benchmark")  # checked before any work
 
-    from .execution import LocalBackend
+    from .execution import progress_map
     from .results import ResultsDir
     from .units import rollout_unit
 
-    be = backend or LocalBackend()
     rd = ResultsDir(outdir)
     results: dict[str, dict[str, dict[str, np.ndarray]]] = {t.name: {} for t in chosen}  # task -> label -> metrics
     sweeps: dict[str, dict[str, np.ndarray]] = {}
@@ -395,18 +393,13 @@ def benchmark(learned: dict[str, str | Path] | None = None, *, scripted=SCRIPTED
             sweep_parts[task.name] = []
             for u in sweep_units(task, seeds[: (5 if quick else 20)], quick):
                 units.append(dict(u, key=(task.name, "__sweep__", u["sweep_first"])))
-    bar = _bar(len(units), "benchmark units", progress)
-    for unit, res in be.map(rollout_unit, units):
+    for unit, res in progress_map(backend, rollout_unit, units, "benchmark units", progress):
         key = unit["key"]
         if key[1] == "__sweep__":
             sweep_parts[key[0]].append((unit, res))
         else:
             rd.save_npz(unit["name"], unit["meta"], **{k: res[k] for k in KEYS + ("terminated", "seeds")})  # arrays only
             results[key[0]][key[1]] = {k: res[k] for k in KEYS + ("terminated",)}
-        if bar is not None:
-            bar.update(1)
-    if bar is not None:
-        bar.close()
     for tname, parts in sweep_parts.items():
         ns, kf = _sweep_grid(quick)
         sweeps[tname] = _sweep_result(ns, kf, sorted(parts, key=lambda ur: ur[0]["sweep_first"]))
@@ -483,16 +476,6 @@ def benchmark(learned: dict[str, str | Path] | None = None, *, scripted=SCRIPTED
         print(md)
         print(f"wrote {outdir}/report.md, report.json, results.csv, {', '.join(figs)}")
     return outdir
-
-
-def _bar(total: int, desc: str, progress: bool):
-    if not (progress and total):
-        return None
-    try:
-        from tqdm.auto import tqdm
-    except ImportError:
-        return None
-    return tqdm(total=total, desc=desc, leave=False, unit="unit")
 
 
 def _finite(v) -> np.ndarray:

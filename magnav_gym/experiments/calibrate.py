@@ -59,7 +59,7 @@ import numpy as np
 
 from ..config import ConfigError, load_yaml, make_config, to_dict
 from ..params import ParameterError, PlantParams, UserInputError
-from .benchmark import _bar
+from .execution import LocalBackend, ordered_map, progress_bar
 
 LOG_COLUMNS = ("t", "x_cam", "x_m", "theta_m", "x_m_cmd", "theta_cmd")
 OPTIONAL_COLUMNS = ("x_ref",)
@@ -354,7 +354,7 @@ def _fit_log(spec: CalibrationSpec, base: PlantParams, log: RunLog, sigma: np.nd
     def chi2_all_lat(sim):
         return np.stack([np.sum(residuals(sim, log, L, sigma) ** 2, axis=1) for L in lat_range], axis=1)
 
-    bar = _bar(spec.maxiter, "calibrate (DE generations)", progress)
+    bar = progress_bar(spec.maxiter, "calibrate (DE generations)", progress)
 
     def de_objective(x_cols):  # vectorized: (n_cont, S) -> (S,)
         return chi2_all_lat(sim_of(x_cols.T)).min(axis=1)
@@ -567,28 +567,10 @@ def bootstrap(spec: CalibrationSpec, x_fit: np.ndarray, latency: int, rms: np.nd
               "rms": [float(v) for v in rms], "replicate": b, "replicates": int(spec.bootstrap),
               "overrides": {"popsize": spec.popsize, "maxiter": spec.maxiter, "polish_starts": spec.polish_starts}}
              for b in range(spec.bootstrap)]
-    res, name = _fan_out(_bootstrap_unit, units, backend, "calibrate (bootstrap refits)", progress)
-    return {"values": np.array([r["x"] for r in res]), "latency": np.array([r["latency"] for r in res]),
-            "rms": np.asarray(rms), "backend": name}
-
-
-def _fan_out(fn, units: list[dict], backend, desc: str, progress: bool) -> tuple[list, str]:
-    """``fn`` over ``units`` through the execution layer (default: this process) with a progress bar; the
-    results in the order of ``units`` whatever order they finish in, and the backend's name."""
-    from .execution import LocalBackend
-
     be = backend or LocalBackend()
-    bar = _bar(len(units), desc, progress)
-    done = {}
-    try:
-        for u, r in be.map(fn, units):
-            done[json.dumps(u, sort_keys=True)] = r
-            if bar is not None:
-                bar.update(1)
-    finally:
-        if bar is not None:
-            bar.close()
-    return [done[json.dumps(u, sort_keys=True)] for u in units], be.name
+    res = ordered_map(be, _bootstrap_unit, units, "calibrate (bootstrap refits)", progress)
+    return {"values": np.array([r["x"] for r in res]), "latency": np.array([r["latency"] for r in res]),
+            "rms": np.asarray(rms), "backend": be.name}
 
 
 def _bootstrap_unit(unit: dict) -> dict:
@@ -876,7 +858,7 @@ def fit_metrics(spec: CalibrationSpec, out=None, *, quiet: bool = False, progres
         chi = np.sum(np.nan_to_num(res, nan=1e3) ** 2, axis=1) + np.where(lost, LOST_PENALTY, 0.0)
         return chi.reshape(-1, len(lat_range)), {"res": res, "sims": sims, "cands": cands}
 
-    bar = _bar(spec.maxiter, "calibrate (DE generations)", progress)
+    bar = progress_bar(spec.maxiter, "calibrate (DE generations)", progress)
     de = differential_evolution(lambda cols: simulate(cols.T)[0].min(axis=1), list(zip(lo, hi)), vectorized=True,
                                 updating="deferred", popsize=spec.popsize, maxiter=spec.maxiter, seed=spec.seed,
                                 polish=False, tol=1e-6, init="latinhypercube",
@@ -962,8 +944,8 @@ def recovery_study(n: int, *, backend=None, progress: bool = True) -> list[dict]
     example run regenerated with episode seeds 0..n-1 (the camera noise and the plant's start differ), each
     fitted as the example is. Per fit and parameter: the relative error and the Jacobian's relative std.
     This is what the uncertainties of a single fit should be judged against."""
-    return _fan_out(_recovery_unit, [{"seed": s} for s in range(n)], backend, "calibrate (recovery fits)",
-                    progress)[0]
+    return ordered_map(backend, _recovery_unit, [{"seed": s} for s in range(n)], "calibrate (recovery fits)",
+                       progress)
 
 
 def _recovery_unit(unit: dict) -> dict:

@@ -102,8 +102,8 @@ def constrained(learned: dict[str, str | Path] | None = None, *, trials: int = 5
     from ..config import versions, write_run_record
     from ..fileio import atomic_write_text, output_dir
     from . import stats as S
-    from .benchmark import _bar, shipped_recipes
-    from .execution import LocalBackend
+    from .benchmark import shipped_recipes
+    from .execution import LocalBackend, ordered_map
     from .rollout import trial_seeds
     from .units import rollout_unit
 
@@ -125,14 +125,7 @@ def constrained(learned: dict[str, str | Path] | None = None, *, trials: int = 5
     entries += [(c.label, c, c.spec(), c.interface()) for c in learned_cs]
     units = [{"policy": spec, "config": to_dict(task_env(task.config, itf)), "seeds": seeds, "label": label}
              for label, _, spec, itf in entries]
-    res: dict[str, dict] = {}
-    bar = _bar(len(units), "constrained", progress)
-    for u, r in be.map(rollout_unit, units):
-        res[u["label"]] = r
-        if bar is not None:
-            bar.update(1)
-    if bar is not None:
-        bar.close()
+    res = {u["label"]: r for u, r in zip(units, ordered_map(be, rollout_unit, units, "constrained", progress))}
 
     d = budget()
     summary = {}

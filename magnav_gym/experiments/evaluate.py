@@ -104,6 +104,7 @@ def _check_trained_config(path: Path, config: EnvConfig) -> None:
 
 
 def _rollout_on(backend, policy: str, cfg: EnvConfig, seeds: list[int], allow_pickle: bool):
+    from .execution import ordered_map
     from .rollout import Rollout
     from .units import chunks, rollout_unit
 
@@ -116,8 +117,7 @@ def _rollout_on(backend, policy: str, cfg: EnvConfig, seeds: list[int], allow_pi
         spec = {"kind": "learned", "path": str(path / "model.zip" if path.is_dir() else path)}
     units = [{"policy": spec, "config": to_dict(cfg), "seeds": c, "first": k}
              for k, c in enumerate(chunks(seeds, 1000))]
-    got = {u["first"]: r for u, r in backend.map(rollout_unit, units)}
-    parts = [got[k] for k in sorted(got)]
+    parts = ordered_map(backend, rollout_unit, units)
     return Rollout({k: np.concatenate([p[k] for p in parts]) for k in KEYS}, list(seeds),
                    [d for p in parts for d in p["perturbations"]], np.concatenate([p["terminated"] for p in parts]))
 

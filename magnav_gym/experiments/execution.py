@@ -18,6 +18,7 @@ units (tested), so a campaign on Ray equals the local one bit for bit.
 
 from __future__ import annotations
 
+import json
 import os
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any
@@ -97,6 +98,41 @@ def _package_path() -> list[str]:
 
     here = os.path.dirname(os.path.dirname(os.path.abspath(magnav_gym.__file__)))
     return [here] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]
+
+
+def progress_bar(total: int, desc: str, progress: bool):
+    """A tqdm bar over ``total`` units when ``progress`` (and tqdm is installed), else None."""
+    if not (progress and total):
+        return None
+    try:
+        from tqdm.auto import tqdm
+    except ImportError:
+        return None
+    return tqdm(total=total, desc=desc, leave=False, unit="unit")
+
+
+def progress_map(backend, fn: Callable[[Any], Any], units: list, desc: str = "", progress: bool = False
+                 ) -> Iterator[tuple[Any, Any]]:
+    """``backend.map(fn, units)`` (None: this process) with a progress bar: ``(unit, result)`` as units finish."""
+    bar = progress_bar(len(units), desc, progress)
+    try:
+        for item in (backend or LocalBackend()).map(fn, units):
+            if bar is not None:
+                bar.update(1)
+            yield item
+    finally:
+        if bar is not None:
+            bar.close()
+
+
+def ordered_map(backend, fn: Callable[[Any], Any], units: list, desc: str = "", progress: bool = False) -> list:
+    """The results of ``fn`` over ``units`` in the order of ``units``, whatever order they finish in.
+    Units are plain data and ``fn`` is pure, so equal units (keyed by their JSON) have equal results."""
+    def key(u) -> str:
+        return json.dumps(u, sort_keys=True, default=str)
+
+    done = {key(u): r for u, r in progress_map(backend, fn, units, desc, progress)}
+    return [done[key(u)] for u in units]
 
 
 def make_backend(name: str = "local", address: str | None = None, num_cpus: int | None = None):

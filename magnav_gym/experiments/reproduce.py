@@ -31,6 +31,7 @@ from ..fileio import save_figure
 from ..metrics import DISPLAY, KEYS, fmt
 from ..params import UserInputError
 from . import stats as S
+from .execution import ordered_map, progress_map
 from .results import ResultsDir
 from .rollout import trial_seeds
 
@@ -80,7 +81,7 @@ def _monte_carlo(run: ResultsDir, tag: str, overrides: dict, n: int, seed: int, 
                              "seeds": seeds[c0:c0 + chunk], "name": name, "meta": meta, "key": (mode, c0)})
             else:
                 parts[(mode, c0)] = data
-    for done, (unit, res) in enumerate(_progress_map(backend, rollout_unit, todo, f"{tag} chunks", progress), 1):
+    for done, (unit, res) in enumerate(progress_map(backend, rollout_unit, todo, f"{tag} chunks", progress), 1):
         run.save_npz(unit["name"], unit["meta"], seeds=res["seeds"], terminated=res["terminated"],
                      **{k: res[k] for k in KEYS})
         parts[unit["key"]] = {k: res[k] for k in KEYS + ("seeds", "terminated")}
@@ -91,24 +92,6 @@ def _monte_carlo(run: ResultsDir, tag: str, overrides: dict, n: int, seed: int, 
         ps = [parts[(mode, c0)] for c0 in range(0, n, chunk)]
         out[mode] = {k: np.concatenate([p[k] for p in ps]) for k in KEYS + ("seeds", "terminated")}
     return out
-
-
-def _progress_map(backend, fn, units: list, desc: str, progress: bool):
-    """``backend.map`` with a progress bar over the units (tqdm, when installed)."""
-    bar = None
-    if progress and units:
-        try:
-            from tqdm.auto import tqdm
-
-            bar = tqdm(total=len(units), desc=desc, leave=False, unit="unit")
-        except ImportError:
-            pass
-    for item in backend.map(fn, units):
-        if bar is not None:
-            bar.update(1)
-        yield item
-    if bar is not None:
-        bar.close()
 
 
 def _table4(run: ResultsDir, progress: bool, backend) -> dict:
@@ -127,7 +110,7 @@ def _table4(run: ResultsDir, progress: bool, backend) -> dict:
     units = [{"policy": {"kind": "scripted", "name": m}, "config": to_dict(cfg), "seeds": trial_seeds(7, 1),
               "record": True, "mode": m} for m in MODES]
     arrays = {}
-    for unit, r in _progress_map(backend, rollout_unit, units, "table4", progress):
+    for unit, r in progress_map(backend, rollout_unit, units, "table4", progress):
         mode = unit["mode"]
         res[mode] = {k: float(r[k][0]) for k in KEYS}
         traces[mode] = {k: v[:, 0] for k, v in r["traces"].items()}
@@ -154,8 +137,8 @@ def _pareto(run: ResultsDir, quick: bool, progress: bool, backend) -> dict:
     units = [{"policy": {"kind": "scripted", "name": "mode3",
                          "kwargs": {"n_star": ns[j:j + per].tolist(), "k_f": kf[j:j + per].tolist()}},
               "config": cfg, "seeds": [seed] * len(ns[j:j + per]), "first": j} for j in range(0, len(ns), per)]
-    got = {u["first"]: r for u, r in _progress_map(backend, rollout_unit, units, "pareto", progress)}
-    data = {"n_star": ns, "k_f": kf, **{k: np.concatenate([got[j][k] for j in sorted(got)]) for k in KEYS}}
+    got = ordered_map(backend, rollout_unit, units, "pareto", progress)
+    data = {"n_star": ns, "k_f": kf, **{k: np.concatenate([r[k] for r in got]) for k in KEYS}}
     run.save_npz("pareto/data.npz", meta, **data)
     return data
 
