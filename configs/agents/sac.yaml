@@ -5,7 +5,8 @@
 # per vector step (a ratio of 1/32) ran at 1 290-1 390 env-steps/s, 2M steps in 24-26 min per seed (two
 # seeds at a time, one core each). The entropy coefficient starts at 0.05 (auto-tuned from there): from
 # 1.0, SAC's wide exploration settled on high-load tracking first.
-# Probes since (3M steps, target entropy -4/-6, raw rewards, w_N 7.5, 256x256, ratios 1/16 and 1/8) did not
+# Probes since (3M steps, target entropy -4/-6, raw rewards, w_N 7.5, 256x256, ratios 1/16 and 1/8, a
+# linearly decaying learning rate) did not
 # lift Er against mode 3 (agents/policies/sac/README.md), so these values stand.
 MagNav-v0:
   env_kwargs:
