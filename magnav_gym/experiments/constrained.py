@@ -103,7 +103,7 @@ def constrained(learned: dict[str, str | Path] | None = None, *, trials: int = 5
     from ..fileio import atomic_write_text, output_dir
     from . import stats as S
     from .benchmark import shipped_recipes
-    from .execution import LocalBackend, ordered_map
+    from .execution import LocalBackend, progress_map
     from .rollout import trial_seeds
     from .units import rollout_unit
 
@@ -125,7 +125,7 @@ def constrained(learned: dict[str, str | Path] | None = None, *, trials: int = 5
     entries += [(c.label, c, c.spec(), c.interface()) for c in learned_cs]
     units = [{"policy": spec, "config": to_dict(task_env(task.config, itf)), "seeds": seeds, "label": label}
              for label, _, spec, itf in entries]
-    res = {u["label"]: r for u, r in zip(units, ordered_map(be, rollout_unit, units, "constrained", progress))}
+    res = {u["label"]: r for u, r in progress_map(be, rollout_unit, units, "constrained", progress)}
 
     d = budget()
     summary = {}

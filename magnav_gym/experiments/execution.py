@@ -127,9 +127,10 @@ def progress_map(backend, fn: Callable[[Any], Any], units: list, desc: str = "",
 
 def ordered_map(backend, fn: Callable[[Any], Any], units: list, desc: str = "", progress: bool = False) -> list:
     """The results of ``fn`` over ``units`` in the order of ``units``, whatever order they finish in.
-    Units are plain data and ``fn`` is pure, so equal units (keyed by their JSON) have equal results."""
+    Units are plain data and ``fn`` is pure, so equal units (keyed by their JSON) have equal results; a
+    unit that is not plain data fails here (no lossy fallback such as ``str`` that could merge two units)."""
     def key(u) -> str:
-        return json.dumps(u, sort_keys=True, default=str)
+        return json.dumps(u, sort_keys=True)
 
     done = {key(u): r for u, r in progress_map(backend, fn, units, desc, progress)}
     return [done[key(u)] for u in units]
