@@ -186,8 +186,6 @@ class WeightsPolicy:
                 any(isinstance(v, dict) and ":serialized:" in v for v in kwargs.values()):
             raise UnsafeFileError(f"{path}: policy_kwargs are pickled (custom classes); load it with "
                                   "allow_pickle=True (--allow-pickle) if you trust the file")
-        if data.get("use_sde"):
-            raise UnsafeFileError(f"{path}: gSDE policies are not supported by the safe loader")
         want = tuple(int(v) for v in (data.get("observation_space") or {}).get("_shape", ()))
         if want != tuple(observation_space.shape):
             raise UserInputError(f"{path}: the policy takes observations of shape {want}, the env gives "
@@ -196,6 +194,8 @@ class WeightsPolicy:
         state = torch.load(io.BytesIO(weights), map_location="cpu", weights_only=True)
         self.policy.load_state_dict(state)
         self.policy.set_training_mode(False)
+        if kwargs.get("use_sde"):  # gSDE: its noise matrix is sampled, not saved; only stochastic actions use it
+            (self.policy.actor if self.algo == "sac" else self.policy).reset_noise()
         self.observation_space, self.action_space = observation_space, action_space
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):

@@ -10,7 +10,7 @@ import zipfile
 
 import numpy as np
 import pytest
-from tiny_configs import PPO_YAML
+from tiny_configs import PPO_YAML, SAC_YAML
 
 pytest.importorskip("stable_baselines3")
 
@@ -56,6 +56,20 @@ def test_safe_load_matches_the_sb3_load(trained):
     full = load_agent(trained / "model.zip", allow_pickle=True)
     obs = np.random.default_rng(0).normal(0, 1, (5, safe.observation_space.shape[0])).astype(np.float32)
     np.testing.assert_allclose(safe.predict(obs)[0], full.predict(obs)[0], atol=1e-6)
+
+
+def test_safe_load_of_a_gsde_sac_matches_the_sb3_load(tmp_path):
+    """gSDE (``use_sde: true``): the safe loader rebuilds the state-dependent actor; deterministic
+    actions equal SB3's, and stochastic ones can be drawn (the noise matrix is sampled, not saved)."""
+    (tmp_path / "sac.yaml").write_text(SAC_YAML.replace("  batch_size: 32\n", "  batch_size: 32\n  use_sde: true\n"))
+    run = train("sac", config=tmp_path / "sac.yaml", out=tmp_path / "run", env_overrides={"scenario.horizon": 1.0},
+                eval_every=0, checkpoint_every=10**9, progress=False, quiet=True)
+    safe = load_agent(run / "model.zip")
+    full = load_agent(run / "model.zip", allow_pickle=True)
+    obs = np.random.default_rng(1).normal(0, 1, (5, safe.observation_space.shape[0])).astype(np.float32)
+    np.testing.assert_allclose(safe.predict(obs)[0], full.predict(obs)[0], atol=1e-6)
+    noisy = safe.predict(obs, deterministic=False)[0]
+    assert noisy.shape == (5, 2) and np.all(np.isfinite(noisy)) and np.all(np.abs(noisy) <= 1)
 
 
 def test_a_crafted_vecnormalize_pickle_is_not_executed(trained, tmp_path):
