@@ -166,6 +166,9 @@ def main(argv: list[str] | None = None) -> int:
                         "(default: the shipped recipes)")
     b.add_argument("--no-sweep", action="store_true", help="skip the mode-3 tuning sweep of the Er-NMax figure")
     b.add_argument("--suite", default=None, help="suite file (default: the shipped configs/benchmark.yaml)")
+    b.add_argument("--seed", type=int, default=None,
+                   help="root of the trial seeds (default: the suite's, 7). Tune a recipe on another seed and "
+                        "report on the suite's, so the reported trials never steer a choice")
     b.add_argument("--out", default=None, help="output folder (default: a new results/benchmark-<time>)")
     cs = sub.add_parser("constrained", help="the constrained task MagNav-LowLoad-v0: controllers against mode 3 "
                         "at the episode cost budget")
@@ -280,7 +283,7 @@ def main(argv: list[str] | None = None) -> int:
             try:
                 benchmark(learned, suite=args.suite, tasks=args.tasks.split(",") if args.tasks else None,
                           trials=args.trials, quick=args.quick, out=args.out, sweep=not args.no_sweep, backend=be,
-                          resume=args.resume)
+                          resume=args.resume, seed=args.seed)
             finally:
                 be.shutdown()
         elif args.cmd == "constrained":

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from magnav_gym.config import make_config
+from magnav_gym.params import UserInputError
 from magnav_gym.experiments.benchmark import (check_split, config_root, load_suite, run_controller, suite_seeds,
                                               task_env)
 from magnav_gym.scenarios import TEST_FAMILIES, TRAIN_FAMILIES
@@ -131,3 +132,28 @@ def test_benchmark_end_to_end_with_a_two_seed_recipe(tmp_path):
         assert (out / f).stat().st_size > 100
     with pytest.raises(FileExistsError):  # nothing is overwritten
         benchmark({"tiny": str(rec / "seed*")}, tasks=["transit"], trials=2, out=out, progress=False, quiet=True)
+
+
+def test_benchmark_seed_moves_every_trial_and_is_recorded(tmp_path, capsys):
+    """--seed: another root for the trial seeds (a validation set for tuning), recorded in the report; a
+    negative or non-integer seed is refused before anything is written."""
+    import json
+
+    from magnav_gym.cli import main
+    from magnav_gym.experiments.benchmark import benchmark
+
+    kw = dict(tasks=["transit"], trials=2, sweep=False, progress=False, quiet=True)
+    a = benchmark({}, out=tmp_path / "a", **kw)
+    b = benchmark({}, out=tmp_path / "b", seed=8, **kw)
+    ra, rb = (json.loads((d / "report.json").read_text()) for d in (a, b))
+    assert ra["seed"] == 7 and rb["seed"] == 8
+    er = [[float(r["Er"]) for r in csv.DictReader(open(d / "results.csv")) if r["controller"] == "mode3"]
+          for d in (a, b)]
+    assert len(er[0]) == len(er[1]) == 2 and not set(er[0]) & set(er[1])
+    for bad in (-1, 1.5, True):
+        with pytest.raises(UserInputError, match="non-negative integer"):
+            benchmark({}, out=tmp_path / "c", seed=bad, **kw)
+    assert not (tmp_path / "c").exists()
+    assert main(["benchmark", "--seed", "-3", "--tasks", "transit", "--trials", "2", "--no-sweep",
+                 "--learned", "x=" + str(tmp_path / "none"), "--out", str(tmp_path / "d")]) == 2
+    assert "non-negative integer" in capsys.readouterr().err and not (tmp_path / "d").exists()

@@ -341,7 +341,9 @@ def benchmark(learned: dict[str, str | Path] | None = None, *, scripted=SCRIPTED
     """Run every controller on every task of the suite and write the report (see the module docstring).
 
     learned: recipe name -> a shipped recipe folder, a run folder, or a glob of run folders (one per
-    training seed); default: the shipped recipes. ``quick``: 50 trials per task and a coarse sweep."""
+    training seed); default: the shipped recipes. ``quick``: 50 trials per task and a coarse sweep.
+    ``seed``: root of the trial seeds instead of the suite's (e.g. a validation seed for tuning a recipe,
+    keeping the suite's own trials for the reported comparison)."""
     import json
     import time
 
@@ -352,6 +354,8 @@ def benchmark(learned: dict[str, str | Path] | None = None, *, scripted=SCRIPTED
     t_start = time.perf_counter()
     su = load_suite(suite)
     if seed is not None:
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise UserInputError(f"seed = {seed!r}: a non-negative integer (the suite's is {su.seed})")
         su = dataclasses.replace(su, seed=int(seed))
     chosen = [su.task(t) for t in tasks] if tasks else list(su.tasks)
     n = trials or (50 if quick else su.trials)
