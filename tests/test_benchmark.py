@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from magnav_gym.config import make_config
-from magnav_gym.params import UserInputError
 from magnav_gym.experiments.benchmark import (check_split, config_root, load_suite, run_controller, suite_seeds,
                                               task_env)
+from magnav_gym.params import UserInputError
 from magnav_gym.scenarios import TEST_FAMILIES, TRAIN_FAMILIES
 
 
@@ -142,13 +142,15 @@ def test_benchmark_seed_moves_every_trial_and_is_recorded(tmp_path, capsys):
     from magnav_gym.cli import main
     from magnav_gym.experiments.benchmark import benchmark
 
-    kw = dict(tasks=["transit"], trials=2, sweep=False, progress=False, quiet=True)
+    kw = {"tasks": ["transit"], "trials": 2, "sweep": False, "progress": False, "quiet": True}
     a = benchmark({}, out=tmp_path / "a", **kw)
     b = benchmark({}, out=tmp_path / "b", seed=8, **kw)
     ra, rb = (json.loads((d / "report.json").read_text()) for d in (a, b))
     assert ra["seed"] == 7 and rb["seed"] == 8
-    er = [[float(r["Er"]) for r in csv.DictReader(open(d / "results.csv")) if r["controller"] == "mode3"]
-          for d in (a, b)]
+    er = []
+    for d in (a, b):
+        with open(d / "results.csv") as fh:
+            er.append([float(r["Er"]) for r in csv.DictReader(fh) if r["controller"] == "mode3"])
     assert len(er[0]) == len(er[1]) == 2 and not set(er[0]) & set(er[1])
     for bad in (-1, 1.5, True):
         with pytest.raises(UserInputError, match="non-negative integer"):
