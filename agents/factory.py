@@ -190,6 +190,8 @@ class WeightsPolicy:
         if want != tuple(observation_space.shape):
             raise UserInputError(f"{path}: the policy takes observations of shape {want}, the env gives "
                              f"{tuple(observation_space.shape)}: evaluate it in the env it was trained in")
+        if self.algo == "ppo" and "use_sde" not in kwargs:  # PPO passes gSDE as its own argument, SAC in the kwargs
+            kwargs = {**kwargs, "use_sde": bool(data.get("use_sde", False))}
         self.policy = cls(observation_space, action_space, lambda _: 0.0, **kwargs)
         state = torch.load(io.BytesIO(weights), map_location="cpu", weights_only=True)
         self.policy.load_state_dict(state)

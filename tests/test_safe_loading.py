@@ -58,11 +58,12 @@ def test_safe_load_matches_the_sb3_load(trained):
     np.testing.assert_allclose(safe.predict(obs)[0], full.predict(obs)[0], atol=1e-6)
 
 
-def test_safe_load_of_a_gsde_sac_matches_the_sb3_load(tmp_path):
+@pytest.mark.parametrize("algo, yaml_text", [("sac", SAC_YAML), ("ppo", PPO_YAML)])
+def test_safe_load_of_a_gsde_policy_matches_the_sb3_load(algo, yaml_text, tmp_path):
     """gSDE (``use_sde: true``): the safe loader rebuilds the state-dependent actor; deterministic
     actions equal SB3's, and stochastic ones can be drawn (the noise matrix is sampled, not saved)."""
-    (tmp_path / "sac.yaml").write_text(SAC_YAML.replace("  batch_size: 32\n", "  batch_size: 32\n  use_sde: true\n"))
-    run = train("sac", config=tmp_path / "sac.yaml", out=tmp_path / "run", env_overrides={"scenario.horizon": 1.0},
+    (tmp_path / "hp.yaml").write_text(yaml_text.replace("  batch_size: 32\n", "  batch_size: 32\n  use_sde: true\n"))
+    run = train(algo, config=tmp_path / "hp.yaml", out=tmp_path / "run", env_overrides={"scenario.horizon": 1.0},
                 eval_every=0, checkpoint_every=10**9, progress=False, quiet=True)
     safe = load_agent(run / "model.zip")
     full = load_agent(run / "model.zip", allow_pickle=True)
