@@ -152,6 +152,20 @@ class UnsafeFileError(UserInputError):
     """A policy file needs code execution (pickle) to load; refused unless the caller opts in."""
 
 
+def _own_policy_class(record: dict):
+    """``(algo, class)`` of the ``magnav_agents.networks`` class a zip's ``policy_class`` record names, or None.
+
+    SB3 records a class by its module and its own attributes' reprs (e.g. ``"<function
+    LayerNormSACPolicy.make_critic at 0x..>"``), not by name, so the name is read from those reprs and
+    only a class listed in ``networks.POLICIES`` is accepted."""
+    from .networks import POLICIES
+
+    names = {str(v).split()[1].split(".")[0] for v in record.values()
+             if isinstance(v, str) and v.startswith("<function ") and "." in v.split()[1]}
+    found = [(algo, cls) for algo, classes in POLICIES.items() for name, cls in classes.items() if name in names]
+    return found[0] if len(found) == 1 else None
+
+
 class WeightsPolicy:
     """An SB3 PPO or SAC policy network rebuilt from a model zip without unpickling anything: the
     architecture from the zip's plain-JSON ``policy_kwargs``, the weights through
@@ -175,12 +189,14 @@ class WeightsPolicy:
         if module.startswith("stable_baselines3.sac"):
             from stable_baselines3.sac.policies import SACPolicy as cls
             self.algo = "sac"
+        elif module == "magnav_agents.networks" and (own := _own_policy_class(data["policy_class"])) is not None:
+            self.algo, cls = own
         elif module == "stable_baselines3.common.policies" and "n_epochs" in data:
             from stable_baselines3.common.policies import ActorCriticPolicy as cls
             self.algo = "ppo"
         else:
             raise UnsafeFileError(f"{path}: policy class from {module or 'an unknown module'} is not a PPO or SAC "
-                                  "MlpPolicy; load it with allow_pickle=True (--allow-pickle) if you trust the file")
+                                  "MlpPolicy nor a magnav_agents.networks policy; load it with allow_pickle=True (--allow-pickle) if you trust the file")
         kwargs = data.get("policy_kwargs") or {}
         if not isinstance(kwargs, dict) or ":serialized:" in kwargs or \
                 any(isinstance(v, dict) and ":serialized:" in v for v in kwargs.values()):

@@ -48,6 +48,13 @@ def _algos():
     return {"ppo": PPO, "sac": SAC}
 
 
+def policy_classes(algo: str) -> dict:
+    """The policy classes beyond ``MlpPolicy`` that a recipe for ``algo`` may name (``magnav_agents.networks``)."""
+    from .networks import POLICIES
+
+    return POLICIES.get(algo, {})
+
+
 def load_hyperparams(algo: str, path: str | Path | dict | None = None, env_id: str = ENV_ID) -> dict:
     """The ``env_id`` entry of an rl_zoo3-format YAML (or of such a mapping), checked against the
     algorithm's arguments."""
@@ -73,6 +80,10 @@ def load_hyperparams(algo: str, path: str | Path | dict | None = None, env_id: s
                               f"{', '.join(sorted(valid))}")
     if isinstance(hp.get("policy_kwargs"), str):
         raise ConfigError(f"{p}: policy_kwargs must be a YAML mapping, not a string (nothing is eval'ed)")
+    policies = ["MlpPolicy", *policy_classes(algo)]
+    if hp.get("policy", "MlpPolicy") not in policies:
+        raise ConfigError(f"{p}: unknown policy {hp['policy']!r} for {algo.upper()}; use one of {policies} "
+                          "(magnav_agents.networks)")
     ek = hp.get("env_kwargs")
     if ek is not None and (not isinstance(ek, dict) or set(ek) - set(ENV_KWARGS)):
         raise ConfigError(f"{p}: env_kwargs must be a mapping with keys among {ENV_KWARGS}, got {ek!r}")
@@ -316,6 +327,7 @@ def train(algo: str, *, timesteps: int | None = None, seed: int = 0, out: str | 
     hp.pop("n_timesteps", None)
     _check_args(total, n_envs, checkpoint_every, eval_every, eval_episodes, threads)
     policy = hp.pop("policy", "MlpPolicy")
+    policy_cls = policy_classes(algo).get(policy, policy)  # the record keeps the name; SB3 gets the class
     normalize = hp.pop("normalize", False)
     lag_cfg = hp.pop("lagrangian", None)
     outdir = (Path(out) if out else Path("runs") / "train" / f"{algo}-seed{seed}").resolve()
@@ -364,13 +376,13 @@ def train(algo: str, *, timesteps: int | None = None, seed: int = 0, out: str | 
         steps, norm = _readable_checkpoint(ck, bool(normalize))
         kw = dict(seed=seed + 1_000_003, config=env_cfg, lagrangian=lagrangian)
         env = make_vec_env(n_envs, norm_path=norm, **kw) if norm else make_vec_env(n_envs, normalize=False, **kw)
-        model = cls(policy, env, seed=seed, tensorboard_log=str(outdir / "tb"), device="cpu", verbose=0, **hp)
+        model = cls(policy_cls, env, seed=seed, tensorboard_log=str(outdir / "tb"), device="cpu", verbose=0, **hp)
         _restore(model, ck)
         model.num_timesteps = steps
     else:
         env = make_vec_env(n_envs, seed=seed, config=env_cfg, normalize=normalize, gamma=hp.get("gamma", 0.99),
                            lagrangian=lagrangian)
-        model = cls(policy, env, seed=seed, tensorboard_log=str(outdir / "tb"), device="cpu", verbose=0, **hp)
+        model = cls(policy_cls, env, seed=seed, tensorboard_log=str(outdir / "tb"), device="cpu", verbose=0, **hp)
     t0 = time.perf_counter()
     done = int(model.num_timesteps)
     remaining = max(total - done, 0)

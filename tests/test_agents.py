@@ -63,6 +63,9 @@ def test_training_errors(confs, tmp_path):
     bad.write_text(PPO_YAML.replace("n_epochs", "n_epoch"))
     with pytest.raises(ConfigError, match="n_epoch"):
         load_hyperparams("ppo", bad)
+    bad.write_text(SAC_YAML.replace("policy: MlpPolicy", "policy: LayerNormPolicy"))
+    with pytest.raises(ConfigError, match="unknown policy 'LayerNormPolicy'.*LayerNormSACPolicy"):
+        load_hyperparams("sac", bad)
     with pytest.raises(ValueError, match="unknown algorithm"):
         load_hyperparams("dqn")
     with pytest.raises(FileNotFoundError, match="does not exist"):

@@ -73,6 +73,37 @@ def test_safe_load_of_a_gsde_policy_matches_the_sb3_load(algo, yaml_text, tmp_pa
     assert noisy.shape == (5, 2) and np.all(np.isfinite(noisy)) and np.all(np.abs(noisy) <= 1)
 
 
+def test_safe_load_of_a_layernorm_critic_sac_matches_the_sb3_load(tmp_path):
+    """``policy: LayerNormSACPolicy`` (magnav_agents.networks): the safe loader rebuilds that class, critics
+    with their LayerNorms included, and its actions and Q-values equal those of SB3's own load."""
+    import torch
+
+    (tmp_path / "sac.yaml").write_text(SAC_YAML.replace("policy: MlpPolicy", "policy: LayerNormSACPolicy"))
+    run = train("sac", config=tmp_path / "sac.yaml", out=tmp_path / "run", env_overrides={"scenario.horizon": 1.0},
+                eval_every=0, checkpoint_every=10**9, progress=False, quiet=True)
+    safe, full = load_agent(run / "model.zip"), load_agent(run / "model.zip", allow_pickle=True)
+    assert type(safe.model.policy).__name__ == type(full.model.policy).__name__ == "LayerNormSACPolicy"
+    assert sum(isinstance(m, torch.nn.LayerNorm) for m in safe.model.policy.critic.modules()) == 4  # 2 nets x 2
+    obs = np.random.default_rng(2).normal(0, 1, (5, safe.observation_space.shape[0])).astype(np.float32)
+    np.testing.assert_allclose(safe.predict(obs)[0], full.predict(obs)[0], atol=1e-6)
+    o, a = torch.as_tensor(obs), torch.zeros(5, 2)
+    with torch.no_grad():
+        for q_safe, q_full in zip(safe.model.policy.critic(o, a), full.model.policy.critic(o, a)):
+            np.testing.assert_allclose(q_safe.numpy(), q_full.numpy(), atol=1e-6)
+
+
+def test_a_policy_class_outside_the_networks_list_is_refused(trained, tmp_path):
+    """A zip naming a class of magnav_agents.networks that POLICIES does not list is not guessed at."""
+    run = _copy_run(trained, tmp_path / "other")
+    with zipfile.ZipFile(trained / "model.zip") as zf:
+        data = json.loads(zf.read("data"))
+    data["policy_class"] = {"__module__": "magnav_agents.networks",
+                            "make_critic": "<function SomethingElse.make_critic at 0x7f00>"}
+    _rewrite_zip(trained / "model.zip", run / "model.zip", data=json.dumps(data).encode())
+    with pytest.raises(UnsafeFileError, match="magnav_agents.networks"):
+        load_agent(run / "model.zip")
+
+
 def test_a_crafted_vecnormalize_pickle_is_not_executed(trained, tmp_path):
     run = _copy_run(trained, tmp_path / "evil")
     (run / "vecnormalize.json").unlink()
