@@ -57,16 +57,20 @@ def test_hidden_parameters_are_recovered_and_the_blind_one_is_reported(example):
 
 def test_a_secondary_basin_of_the_coupling_does_not_capture_the_fit(tmp_path):
     """Episode seed 0's log: the drive's response makes chi2 multimodal in the coupling and DE ends in the
-    basin near 1.36 (with one polish from DE's best the fit stayed there, 60 % off); the multi-start polish
-    finds the hidden 0.85 and reports the other minimum."""
+    basin near 1.36 (with one polish from DE's best the fit stayed there, 60 % off). With two polish starts
+    only, DE's best and the encoder-basin start (before that start existed, DE's best and the spec's
+    start point: the fit ended at 1.36), the fit finds the hidden 0.85 and reports the other minimum. The
+    encoder start's DE ran over the one parameter the encoders respond to."""
     log = C.make_example_log(tmp_path / "log0.csv", seed=0)
     spec = tmp_path / "spec.yaml"
-    spec.write_text(C.example_spec().read_text().replace("log: example_log.csv", f"log: {log}"))
+    spec.write_text(C.example_spec().read_text().replace("log: example_log.csv", f"log: {log}") + "polish_starts: 2\n")
     rep = json.loads((C.calibrate(spec, out=tmp_path / "fit", quiet=True, progress=False)
                       / "calibration.json").read_text())
     assert rep["optimiser"]["de_chi2"] > rep["chi2"] + 10.0  # DE alone was in the wrong basin
     assert rep["parameters"]["drive.coupling"]["value"] == pytest.approx(0.85, rel=0.01)
     assert any(abs(m["values"]["drive.coupling"] - 1.36) < 0.02 for m in rep["minima"][1:])
+    enc = rep["optimiser"]["encoder_start"]
+    assert list(enc) == ["drive.coupling"] and enc["drive.coupling"] == pytest.approx(0.85, rel=0.01)
 
 
 def test_the_bootstrap_refits_synthetic_logs_reproducibly(tmp_path):

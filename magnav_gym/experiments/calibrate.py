@@ -21,12 +21,16 @@ The fit: differential evolution (``scipy.optimize.differential_evolution``, ``ve
 the continuous free parameters, a whole population replayed as one batch of plants; the integer
 latency (if free) is profiled: every candidate is scored at its best latency. Then
 ``scipy.optimize.least_squares`` (trust-region reflective, within the bounds) refines up to
-``polish_starts`` points (DE's best, the spec's start point, a scrambled Sobol design), each at
-its best latency, with a forward-difference Jacobian replayed as one batch (``SCREEN_NFEV`` evaluations
-from each, then to convergence from the ``FULL_POLISHES`` best end points); the lowest chi-square wins
-and the other minima are reported (the drive's oscillatory response makes chi-square multimodal in the
-coupling: with a single polish from DE's best, 2 of 12 synthetic logs ended 60 % off in a secondary
-basin). Its Jacobian J gives the covariance A+ B A+ (A = J^T J, B = J^T S J, S each channel's
+``polish_starts`` points (DE's best, the encoder-basin start below, the spec's start point, a
+scrambled Sobol design), each at its best latency, with a forward-difference Jacobian replayed as one
+batch (``SCREEN_NFEV`` evaluations from each, then to convergence from the ``FULL_POLISHES`` best end
+points); the lowest chi-square wins and the other minima are reported. The drive's oscillatory
+response makes chi-square multimodal in the coupling: with a single polish from DE's best, 2 of 12
+synthetic logs ended 60 % off in a secondary basin, and with the multi-start polish 1 of 20 bootstrap
+refits still did. The encoders see only the drive (the MO does not act on the magnet), so a second DE
+over the parameters the encoder channels respond to, on those channels alone with the rest at DE's
+best, gives one start in the drive basin the encoders pick, where the MO parameters need not
+compensate a wrong drive. Its Jacobian J gives the covariance A+ B A+ (A = J^T J, B = J^T S J, S each channel's
 residual variance at the fit: right whether or not the spec's noise levels are the log's) and the
 correlations; a parameter whose standard deviation exceeds ``UNIDENTIFIED_REL`` of its value (or whose
 direction the data does not see at all) is reported as not identifiable, and pairs with |correlation| >
@@ -395,9 +399,34 @@ def _fit_log(spec: CalibrationSpec, base: PlantParams, log: RunLog, sigma: np.nd
         return {"chi2": float(np.sum(resid_at(lat)(x) ** 2)), "ls": ls, "latency": lat,
                 "profile": chi2_all_lat(sim_of(x))[0]}
 
+    # The encoders see only the magnet's drive (the MO does not act on it), and chi2 is multimodal in the
+    # drive's parameters: the joint DE can converge to a secondary drive basin whose MO parameters
+    # compensate on the camera (1 of 20 bootstrap refits of the shipped example ended at coupling 1.364
+    # against 0.85, chi2 690 against 667 in the true basin). A second DE, over only the parameters the
+    # encoders respond to and on the encoder channels alone, gives the polish a start in the basin the
+    # encoders pick (DE's best elsewhere).
+    x_de = np.asarray(de.x, dtype=float)
+    steps = np.where(x_de + 0.01 * scale <= hi, 0.01 * scale, -0.01 * scale)
+    enc = residuals(sim_of(np.vstack([x_de, x_de + np.diag(steps)])), log, lat_range[0], sigma)[:, log.frames:]
+    drive = np.flatnonzero(np.any(enc[1:] != enc[0], axis=1))
+    extra, encoder_start = [], None
+    if 0 < drive.size < len(cont):
+        def encoder_objective(cols):  # vectorized: (n_drive, S) -> (S,), the other parameters at DE's best
+            pts = np.repeat(x_de[None], cols.shape[1], axis=0)
+            pts[:, drive] = cols.T
+            return np.sum(residuals(sim_of(pts), log, lat_range[0], sigma)[:, log.frames:] ** 2, axis=1)
+
+        sub = differential_evolution(encoder_objective, list(zip(lo[drive], hi[drive])), vectorized=True,
+                                     updating="deferred", popsize=spec.popsize, maxiter=spec.maxiter, seed=spec.seed,
+                                     polish=False, tol=1e-8, init="latinhypercube")
+        x_enc = x_de.copy()
+        x_enc[drive] = sub.x
+        extra.append(x_enc)
+        encoder_start = {names[i]: float(v) for i, v in zip(drive, sub.x)}
+
     # a short polish from every start, then a full one from the best ends
-    screened = sorted((polish(x, SCREEN_NFEV, SCREEN_TOL) for x in _polish_starts(de, lo, hi, starts, spec.polish_starts,
-                                                                      spec.seed)), key=lambda d: d["chi2"])
+    screened = sorted((polish(x, SCREEN_NFEV, SCREEN_TOL) for x in _polish_starts(
+        de, lo, hi, starts, spec.polish_starts, spec.seed, extra)), key=lambda d: d["chi2"])
     polished = [polish(d["ls"].x, FULL_NFEV, FULL_TOL) for d in screened[:FULL_POLISHES]] + screened[FULL_POLISHES:]
     polished.sort(key=lambda d: d["chi2"])
     ls, latency, profile = polished[0]["ls"], polished[0]["latency"], polished[0]["profile"]
@@ -405,7 +434,7 @@ def _fit_log(spec: CalibrationSpec, base: PlantParams, log: RunLog, sigma: np.nd
     resid = resid_at(latency)
     return SimpleNamespace(cont=cont, names=names, lo=lo, hi=hi, scale=scale, lat_range=lat_range, lat_free=lat_free,
                            de=de, polished=polished, ls=ls, latency=latency, profile=profile, x_fit=x_fit,
-                           resid=resid, sim_of=sim_of, evals=evals)
+                           resid=resid, sim_of=sim_of, evals=evals, encoder_start=encoder_start)
 
 
 def calibrate(spec_path: str | Path, out: str | Path | None = None, *, quiet: bool = False,
@@ -523,7 +552,7 @@ def calibrate(spec_path: str | Path, out: str | Path | None = None, *, quiet: bo
                                                 zip(("x_cam", "x_m", "theta_m"), np.split(r_fit * np.repeat(sigma, log.frames), 3))},
            "optimiser": {"de_generations": int(de.nit), "de_chi2": float(de.fun), "ls_status": int(ls.status),
                          "ls_nfev": int(sum(d["ls"].nfev for d in polished)), "ls_starts": len(polished),
-                         "replayed_plants": evals["replayed_plants"]},
+                         "replayed_plants": evals["replayed_plants"], "encoder_start": fit.encoder_start},
            "minima": minima,
            "bootstrap": None if boot is None else {"replicates": len(boot["latency"]), "backend": boot["backend"],
                                                    "noise_rms": boot["rms"].tolist()},
@@ -591,14 +620,15 @@ def _bootstrap_unit(unit: dict) -> dict:
     return {"x": [float(v) for v in fit.x_fit], "latency": int(fit.latency)}
 
 
-def _polish_starts(de, lo, hi, starts, n: int, seed: int) -> list[np.ndarray]:
-    """``n`` least-squares starts: DE's best, the spec's start point (when every parameter has one), then
-    points of a scrambled Sobol sequence over the bounds (seeded), so that every basin wider than about
-    1/n of the box gets a start of its own whatever DE converged to."""
+def _polish_starts(de, lo, hi, starts, n: int, seed: int, extra=()) -> list[np.ndarray]:
+    """``n`` least-squares starts: DE's best, the ``extra`` points (the encoder-basin start), the spec's
+    start point (when every parameter has one), then points of a scrambled Sobol sequence over the bounds
+    (seeded), so that every basin wider than about 1/n of the box gets a start of its own whatever DE
+    converged to."""
     from scipy.stats import qmc
 
-    chosen = [np.asarray(de.x, dtype=float)]
-    if all(v is not None for v in starts) and n > 1:
+    chosen = [np.asarray(de.x, dtype=float)] + [np.asarray(x, dtype=float) for x in extra][:max(n - 1, 0)]
+    if all(v is not None for v in starts) and len(chosen) < n:
         chosen.append(np.asarray(starts, dtype=float))
     k = n - len(chosen)
     if k > 0:
@@ -717,6 +747,10 @@ def _report_md(rep: dict) -> str:
            "Optimiser: "
            f"{rep['optimiser']['de_generations']} DE generations, {rep['optimiser']['ls_nfev']} least-squares "
            f"evaluations from {rep['optimiser']['ls_starts']} starts, {rep['optimiser']['replayed_plants']} plants replayed in {rep['wall_seconds']:.1f} s."]
+    enc = rep["optimiser"].get("encoder_start")
+    if enc:
+        md[-1] += (" One start is the encoder basin's: a DE on the encoder channels alone over the parameters "
+                   "they respond to put " + ", ".join(f"{k} at {v:.4g}" for k, v in enc.items()) + ".")
     return "\n".join(md) + "\n"
 
 
