@@ -167,7 +167,7 @@ def _own_policy_class(record: dict):
 
 
 class WeightsPolicy:
-    """An SB3 PPO or SAC policy network rebuilt from a model zip without unpickling anything: the
+    """An SB3 PPO, SAC or TQC (sb3-contrib) policy network rebuilt from a model zip without unpickling anything: the
     architecture from the zip's plain-JSON ``policy_kwargs``, the weights through
     ``torch.load(..., weights_only=True)``, the spaces from the env the policy is used in."""
 
@@ -189,14 +189,17 @@ class WeightsPolicy:
         if module.startswith("stable_baselines3.sac"):
             from stable_baselines3.sac.policies import SACPolicy as cls
             self.algo = "sac"
+        elif module.startswith("sb3_contrib.tqc"):
+            from sb3_contrib.tqc.policies import TQCPolicy as cls
+            self.algo = "tqc"
         elif module == "magnav_agents.networks" and (own := _own_policy_class(data["policy_class"])) is not None:
             self.algo, cls = own
         elif module == "stable_baselines3.common.policies" and "n_epochs" in data:
             from stable_baselines3.common.policies import ActorCriticPolicy as cls
             self.algo = "ppo"
         else:
-            raise UnsafeFileError(f"{path}: policy class from {module or 'an unknown module'} is not a PPO or SAC "
-                                  "MlpPolicy nor a magnav_agents.networks policy; load it with allow_pickle=True (--allow-pickle) if you trust the file")
+            raise UnsafeFileError(f"{path}: policy class from {module or 'an unknown module'} is not a PPO, SAC or "
+                                  "TQC MlpPolicy nor a magnav_agents.networks policy; load it with allow_pickle=True (--allow-pickle) if you trust the file")
         kwargs = data.get("policy_kwargs") or {}
         if not isinstance(kwargs, dict) or ":serialized:" in kwargs or \
                 any(isinstance(v, dict) and ":serialized:" in v for v in kwargs.values()):
@@ -213,7 +216,7 @@ class WeightsPolicy:
         self.policy.load_state_dict(state)
         self.policy.set_training_mode(False)
         if kwargs.get("use_sde"):  # gSDE: its noise matrix is sampled, not saved; only stochastic actions use it
-            (self.policy.actor if self.algo == "sac" else self.policy).reset_noise()
+            (self.policy if self.algo == "ppo" else self.policy.actor).reset_noise()
         self.observation_space, self.action_space = observation_space, action_space
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
@@ -222,7 +225,7 @@ class WeightsPolicy:
 
 
 def load_agent(path: str | Path, config=None, *, allow_pickle: bool = False) -> NormalizedPolicy:
-    """A PPO or SAC ``.zip`` and the normalisation statistics beside it, as a policy.
+    """A PPO, SAC or TQC ``.zip`` and the normalisation statistics beside it, as a policy.
 
     By default nothing in the files is executed: the network is rebuilt from the zip's JSON and weights
     (``WeightsPolicy``) and the statistics are read from ``vecnormalize.json``. ``config`` is the env the
@@ -265,18 +268,18 @@ def _with_statistics(model, path: Path, allow_pickle: bool) -> NormalizedPolicy:
 
 
 def _load_pickled(path: Path) -> NormalizedPolicy:
-    from stable_baselines3 import PPO, SAC
+    from .train import _algos
 
     errors = []
     model = None
-    for cls in (PPO, SAC):
+    for name, cls in _algos().items():
         try:
             model = cls.load(path, device="cpu")
             break
         except Exception as exc:  # noqa: BLE001 - try the next algorithm, report all if none fits
-            errors.append(f"{cls.__name__}: {exc}")
+            errors.append(f"{name.upper()}: {exc}")
     if model is None:
-        raise UserInputError(f"{path} is not a PPO or SAC model: " + "; ".join(errors))
+        raise UserInputError(f"{path} is not a {', '.join(a.upper() for a in _algos())} model: " + "; ".join(errors))
     return _with_statistics(model, path, allow_pickle=True)
 
 

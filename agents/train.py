@@ -1,4 +1,4 @@
-"""Train Stable-Baselines3 PPO or SAC on MagNav-v0: ``magnav train --algo ppo|sac``.
+"""Train Stable-Baselines3 PPO or SAC, or sb3-contrib's TQC, on MagNav-v0: ``magnav train --algo ppo|sac|tqc``.
 
 Hyperparameters come from ``configs/agents/<algo>.yaml`` in rl_zoo3's format (keyed by env id), so
 ``python -m rl_zoo3.train --algo ppo --env MagNav-v0 --gym-packages magnav_gym --conf-file
@@ -45,7 +45,14 @@ OWN_KEYS = ("lagrangian",)  # read by magnav train only (rl_zoo3 does not know t
 def _algos():
     from stable_baselines3 import PPO, SAC
 
-    return {"ppo": PPO, "sac": SAC}
+    algos = {"ppo": PPO, "sac": SAC}
+    try:  # TQC (SAC with distributional critics) lives in sb3-contrib, part of the [rl] extra
+        from sb3_contrib import TQC
+    except ImportError:
+        pass
+    else:
+        algos["tqc"] = TQC
+    return algos
 
 
 def policy_classes(algo: str) -> dict:
@@ -59,6 +66,8 @@ def load_hyperparams(algo: str, path: str | Path | dict | None = None, env_id: s
     """The ``env_id`` entry of an rl_zoo3-format YAML (or of such a mapping), checked against the
     algorithm's arguments."""
     algos = _algos()
+    if algo == "tqc" and algo not in algos:
+        raise UserInputError("--algo tqc needs sb3-contrib: pip install 'magnav-gym[rl]' (or sb3-contrib)")
     if algo not in algos:
         raise UserInputError(f"unknown algorithm {algo!r}: use one of {sorted(algos)}")
     if isinstance(path, dict):

@@ -137,8 +137,9 @@ def main(argv: list[str] | None = None) -> int:
     rp.add_argument("--resume", action="store_true", help="continue an interrupted run (--out or the latest)")
     rp.add_argument("--out", default=None, help="results folder (default results/reproduce-<time>)")
     rp.add_argument("--trials", type=int, default=None, help="Monte Carlo trials per mode (default 500)")
-    t = sub.add_parser("train", help="train SB3 PPO or SAC on MagNav-v0 (configs/agents/<algo>.yaml)")
-    t.add_argument("--algo", required=True, choices=["ppo", "sac"], help="Stable-Baselines3 algorithm")
+    t = sub.add_parser("train", help="train SB3 PPO, SAC or TQC on MagNav-v0 (configs/agents/<algo>.yaml)")
+    t.add_argument("--algo", required=True, choices=["ppo", "sac", "tqc"],
+                   help="Stable-Baselines3 algorithm (tqc: sb3-contrib's)")
     t.add_argument("--timesteps", type=int, default=None, help="total env steps (default: the config's)")
     t.add_argument("--seed", type=int, default=0, help="training seed (torch, env streams)")
     t.add_argument("--seeds", default=None, help="several seeds, e.g. 0-4 or 0,2,5: one run each in --out/seed<k>")

@@ -1,4 +1,4 @@
-"""Learned-agent plumbing: short PPO/SAC runs, save/load/predict with normalisation, resume, rl_zoo3."""
+"""Learned-agent plumbing: short PPO/SAC/TQC runs, save/load/predict with normalisation, resume, rl_zoo3."""
 
 import json
 import subprocess
@@ -21,10 +21,11 @@ SHORT = {"scenario.horizon": 1.0}
 def confs(tmp_path):
     (tmp_path / "ppo.yaml").write_text(PPO_YAML)
     (tmp_path / "sac.yaml").write_text(SAC_YAML)
+    (tmp_path / "tqc.yaml").write_text(SAC_YAML)  # TQC takes SAC's arguments (and its own, defaulted)
     return tmp_path
 
 
-@pytest.mark.parametrize("algo", ["ppo", "sac"])
+@pytest.mark.parametrize("algo", ["ppo", "sac", "tqc"])
 def test_short_training_save_load_predict(algo, confs, tmp_path):
     out = train(algo, config=confs / f"{algo}.yaml", out=tmp_path / algo, env_overrides=SHORT,
                 checkpoint_every=128, eval_every=128, eval_episodes=2, progress=False, quiet=True)
@@ -68,14 +69,23 @@ def test_training_errors(confs, tmp_path):
         load_hyperparams("sac", bad)
     with pytest.raises(ValueError, match="unknown algorithm"):
         load_hyperparams("dqn")
+    bad.write_text(SAC_YAML.replace("  batch_size: 32\n", "  batch_size: 32\n  top_quantiles_to_drop: 2\n"))
+    with pytest.raises(ConfigError, match="top_quantiles_to_drop.*TQC.*top_quantiles_to_drop_per_net"):
+        load_hyperparams("tqc", bad)
     with pytest.raises(FileNotFoundError, match="does not exist"):
         train("ppo", config=confs / "ppo.yaml", out=tmp_path / "none", resume=True, quiet=True, progress=False)
     with pytest.raises(FileNotFoundError, match="not found"):
         make_vec_env(1, norm_path=tmp_path / "missing.json")
 
 
+def test_tqc_without_sb3_contrib_says_what_to_install(monkeypatch):
+    monkeypatch.setitem(sys.modules, "sb3_contrib", None)  # makes `import sb3_contrib` fail
+    with pytest.raises(ValueError, match="needs sb3-contrib: pip install"):
+        load_hyperparams("tqc")
+
+
 def test_shipped_hyperparameter_files_are_valid():
-    for algo in ("ppo", "sac"):
+    for algo in ("ppo", "sac", "tqc"):
         hp = load_hyperparams(algo)
         assert hp["policy"] == "MlpPolicy" and hp["n_timesteps"] > 0
 

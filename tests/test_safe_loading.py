@@ -58,7 +58,7 @@ def test_safe_load_matches_the_sb3_load(trained):
     np.testing.assert_allclose(safe.predict(obs)[0], full.predict(obs)[0], atol=1e-6)
 
 
-@pytest.mark.parametrize("algo, yaml_text", [("sac", SAC_YAML), ("ppo", PPO_YAML)])
+@pytest.mark.parametrize("algo, yaml_text", [("sac", SAC_YAML), ("ppo", PPO_YAML), ("tqc", SAC_YAML)])
 def test_safe_load_of_a_gsde_policy_matches_the_sb3_load(algo, yaml_text, tmp_path):
     """gSDE (``use_sde: true``): the safe loader rebuilds the state-dependent actor; deterministic
     actions equal SB3's, and stochastic ones can be drawn (the noise matrix is sampled, not saved)."""
@@ -90,6 +90,26 @@ def test_safe_load_of_a_layernorm_critic_sac_matches_the_sb3_load(tmp_path):
     with torch.no_grad():
         for q_safe, q_full in zip(safe.model.policy.critic(o, a), full.model.policy.critic(o, a)):
             np.testing.assert_allclose(q_safe.numpy(), q_full.numpy(), atol=1e-6)
+
+
+def test_safe_load_of_a_tqc_policy_matches_the_sb3_load(tmp_path):
+    """TQC (sb3-contrib): the safe loader rebuilds its actor and its quantile critics (3 nets x 7 quantiles
+    here) from the zip's JSON; actions and every critic's quantiles equal those of sb3-contrib's own load."""
+    import torch
+
+    (tmp_path / "tqc.yaml").write_text(SAC_YAML.replace("    net_arch: [16, 16]\n",
+                                                        "    net_arch: [16, 16]\n    n_quantiles: 7\n    n_critics: 3\n"))
+    run = train("tqc", config=tmp_path / "tqc.yaml", out=tmp_path / "run", env_overrides={"scenario.horizon": 1.0},
+                eval_every=0, checkpoint_every=10**9, progress=False, quiet=True)
+    safe, full = load_agent(run / "model.zip"), load_agent(run / "model.zip", allow_pickle=True)
+    assert type(safe.model.policy).__name__ == type(full.model.policy).__name__ == "TQCPolicy"
+    obs = np.random.default_rng(3).normal(0, 1, (5, safe.observation_space.shape[0])).astype(np.float32)
+    np.testing.assert_allclose(safe.predict(obs)[0], full.predict(obs)[0], atol=1e-6)
+    o, a = torch.as_tensor(obs), torch.full((5, 2), 0.3)
+    with torch.no_grad():
+        q_safe, q_full = safe.model.policy.critic(o, a).numpy(), full.model.policy.critic(o, a).numpy()
+    assert q_safe.shape == (5, 3, 7)
+    np.testing.assert_allclose(q_safe, q_full, atol=1e-6)
 
 
 def test_a_policy_class_outside_the_networks_list_is_refused(trained, tmp_path):
