@@ -8,7 +8,7 @@
 # Probes since (3M steps, target entropy -4/-6, raw rewards, w_N 7.5, 256x256, ratios 1/16 and 1/8, a
 # linearly decaying learning rate; then, on two seeds each, batch 1024, gSDE, gamma 0.95, 3-step returns,
 # a fixed reward scale, a 200k buffer and checkpoint averaging; then layer-normalised critics,
-# `policy: LayerNormSACPolicy`, at a ratio of 1/16; then TQC, tqc.yaml) did not
+# `policy: LayerNormSACPolicy`, at a ratio of 1/16; then TQC, tqc.yaml, and CrossQ) did not
 # lift Er against mode 3 (agents/policies/sac/README.md), so these values stand.
 MagNav-v0:
   env_kwargs:
