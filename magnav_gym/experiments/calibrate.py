@@ -337,7 +337,7 @@ def _fit_log(spec: CalibrationSpec, base: PlantParams, log: RunLog, sigma: np.nd
     """The log fit itself (DE, then the multi-start polish): a namespace of the fit and its helpers."""
     from types import SimpleNamespace
 
-    from scipy.optimize import differential_evolution, least_squares
+    from scipy.optimize import least_squares
 
     lat_free = [f for f in spec.free if f.integer]
     # the MO's start position is fitted too, within 5 camera sigmas of the first sample
@@ -364,11 +364,8 @@ def _fit_log(spec: CalibrationSpec, base: PlantParams, log: RunLog, sigma: np.nd
         return chi2_all_lat(sim_of(x_cols.T)).min(axis=1)
 
     starts = [f.start for f in cont]
-    de = differential_evolution(
-        de_objective, list(zip(lo, hi)), vectorized=True, updating="deferred", popsize=spec.popsize,
-        maxiter=spec.maxiter, seed=spec.seed, polish=False, tol=1e-8, init="latinhypercube",
-        x0=np.array(starts) if all(s is not None for s in starts) else None,
-        callback=_ticker(bar))
+    de = _de(spec, de_objective, lo, hi, 1e-8, x0=np.array(starts) if all(s is not None for s in starts) else None,
+             callback=_ticker(bar))
     if bar is not None:
         bar.close()
     scale = hi - lo
@@ -416,9 +413,7 @@ def _fit_log(spec: CalibrationSpec, base: PlantParams, log: RunLog, sigma: np.nd
             pts[:, drive] = cols.T
             return np.sum(residuals(sim_of(pts), log, lat_range[0], sigma)[:, log.frames:] ** 2, axis=1)
 
-        sub = differential_evolution(encoder_objective, list(zip(lo[drive], hi[drive])), vectorized=True,
-                                     updating="deferred", popsize=spec.popsize, maxiter=spec.maxiter, seed=spec.seed,
-                                     polish=False, tol=1e-8, init="latinhypercube")
+        sub = _de(spec, encoder_objective, lo[drive], hi[drive], 1e-8)
         x_enc = x_de.copy()
         x_enc[drive] = sub.x
         extra.append(x_enc)
@@ -618,6 +613,17 @@ def _bootstrap_unit(unit: dict) -> dict:
                                 theta_m=sim["theta_m"][0] + rng.normal(0.0, rms[2], k))
     fit = _fit_log(spec, base, synth, _noise(spec, base))
     return {"x": [float(v) for v in fit.x_fit], "latency": int(fit.latency)}
+
+
+def _de(spec, objective, lo, hi, tol: float, **kw):
+    """SciPy's differential evolution as every fit here runs it: a whole population per call (``objective``
+    maps (n_params, S) to (S,)), Latin-hypercube start, the spec's popsize, generations and seed, and no
+    polish of its own (least squares follows)."""
+    from scipy.optimize import differential_evolution
+
+    return differential_evolution(objective, list(zip(lo, hi)), vectorized=True, updating="deferred",
+                                  popsize=spec.popsize, maxiter=spec.maxiter, seed=spec.seed, polish=False, tol=tol,
+                                  init="latinhypercube", **kw)
 
 
 def _polish_starts(de, lo, hi, starts, n: int, seed: int, extra=()) -> list[np.ndarray]:
@@ -857,7 +863,6 @@ def closed_loop_metrics(setting: Setting, mode: str, candidates: list[dict], see
 def fit_metrics(spec: CalibrationSpec, out=None, *, quiet: bool = False, progress: bool = True) -> Path:
     """Fit the free parameters so that the scripted modes' mean metrics match the target file (relative
     residuals (sim / target - 1) / tolerance); the integer latency is profiled as in the log fit."""
-    from scipy.optimize import differential_evolution
 
     from ..config import versions, write_run_record
     from ..fileio import atomic_write_text, output_dir
@@ -893,10 +898,7 @@ def fit_metrics(spec: CalibrationSpec, out=None, *, quiet: bool = False, progres
         return chi.reshape(-1, len(lat_range)), {"res": res, "sims": sims, "cands": cands}
 
     bar = progress_bar(spec.maxiter, "calibrate (DE generations)", progress)
-    de = differential_evolution(lambda cols: simulate(cols.T)[0].min(axis=1), list(zip(lo, hi)), vectorized=True,
-                                updating="deferred", popsize=spec.popsize, maxiter=spec.maxiter, seed=spec.seed,
-                                polish=False, tol=1e-6, init="latinhypercube",
-                                callback=_ticker(bar))
+    de = _de(spec, lambda cols: simulate(cols.T)[0].min(axis=1), lo, hi, 1e-6, callback=_ticker(bar))
     if bar is not None:
         bar.close()
     chi, detail = simulate(de.x)
