@@ -65,6 +65,22 @@ def test_reward_is_sum_of_named_terms_and_info_keys():
             break
 
 
+def test_tracking_power_one_is_the_root_of_the_mean_square_term():
+    acts = np.random.default_rng(5).uniform(-0.3, 0.3, (25, 2)).astype(np.float32)
+    infos = {}
+    for power in (2.0, 1.0):
+        env = gym.make("MagNav-v0", overrides={"reward.tracking_power": power, "reward.tracking_weight": 1.5})
+        env.reset(seed=4)
+        infos[power] = [env.step(a)[4] for a in acts]
+    for sq, rt in zip(infos[2.0], infos[1.0]):
+        assert np.array_equal(sq["state"], rt["state"])  # the reward's shape never touches the plant
+        assert sq["reward/tracking"] < 0
+        assert rt["reward/tracking"] == pytest.approx(-1.5 * np.sqrt(-sq["reward/tracking"] / 1.5), rel=1e-12)
+        assert rt["reward/normal_force"] == sq["reward/normal_force"]
+    with pytest.raises(ValueError, match="tracking_power"):
+        gym.make("MagNav-v0", overrides={"reward.tracking_power": 0.0})
+
+
 def test_cost_positive_only_above_limit():
     env = gym.make("MagNav-v0", overrides={"reward.normal_limit": 1e-6})  # below the ~2 uN of tilt 0
     env.reset(seed=0)
