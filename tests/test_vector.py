@@ -15,10 +15,15 @@ def _single_envs(n, seed, **kw):
     return envs, np.stack(obs)
 
 
+_RESIDUAL = {"scenario.horizon": 0.5, "action.residual": "mode3", "action.mode": "incremental"}
+
+
 @pytest.mark.parametrize("n, overrides", [(5, None), (5, {"scenario.horizon": 0.5}),
-                                          (P.PARALLEL_THRESHOLD + 6, {"scenario.horizon": 0.5})])
+                                          (P.PARALLEL_THRESHOLD + 6, {"scenario.horizon": 0.5}),
+                                          (5, _RESIDUAL), (P.PARALLEL_THRESHOLD + 6, _RESIDUAL)])
 def test_vector_equals_single_envs_across_autoreset(n, overrides):
-    """Also for a batch above PARALLEL_THRESHOLD: the threaded plant and post-processing path."""
+    """Also for a batch above PARALLEL_THRESHOLD: the threaded plant and post-processing path, and with
+    the residual action (the base controller's memory is one row per env, reset with it)."""
     venv = gym.make_vec("MagNav-v0", num_envs=n, vectorization_mode="vector_entry_point",
                         overrides=overrides)
     vo, _ = venv.reset(seed=100)

@@ -323,6 +323,12 @@ class MagNavCore:
         self._sample_all = True
         self._obs_buf = np.zeros((n, len(self.layout)), dtype=np.float32)
         self._out = np.zeros((n, _O_N))
+        self.residual_base = None
+        if config.action.residual != "none":
+            from ..controllers.residual import ResidualBase
+
+            self.residual_base = ResidualBase(config, n)
+            self._base_inv_scales = 1.0 / self.residual_base.layout.scales
 
     @property
     def max_frames(self) -> int:
@@ -409,6 +415,8 @@ class MagNavCore:
         self.frame[idx] = 0
         self.metrics.reset(idx)
         self._sample_camera(idx)
+        if self.residual_base is not None:
+            self.residual_base.reset(idx)
         infos = [{"perturbation": dict(pert), "reference": self.reference[i].copy(), "state": self.state[i].copy()}
                  for i, pert in zip(idx.tolist(), perts)]
         return self._observe(idx), infos
@@ -447,6 +455,8 @@ class MagNavCore:
                 want = "(2,)" if self.num_envs == 1 else f"({self.num_envs}, 2)"
                 raise UserInputError(f"actions have shape {raw_a.shape}, expected {want}: one (a_x, a_theta) pair "
                                  "per env")
+        if self.residual_base is not None:
+            raw_a = self._residual_actions(raw_a)
         post = self._post_args()
         if skip is None:
             if not self._sample_all:
@@ -469,6 +479,16 @@ class MagNavCore:
             self.frame += 1
             _frame_post_parallel(self.state, self.diag, self._a, self.prev_action, self.frame, *post)
             self.prev_action[:] = self._a
+
+    def _residual_actions(self, raw_a: np.ndarray) -> np.ndarray:
+        """base + scale * a (action.residual): the base controller sees the measurements as they stand
+        after the last step (the frame the agent's observation shows)."""
+        bad = np.flatnonzero(~np.isfinite(raw_a).reshape(-1))
+        if len(bad):  # before the base controller's memory moves on
+            raise_bad_action(raw_a, int(bad[0]))
+        base = self.residual_base
+        obs = self._observe(np.arange(self.num_envs), base.layout, self._base_inv_scales)
+        return base.actions(obs, self.command) + base.scale * raw_a
 
     @staticmethod
     def batch_info(raw) -> dict:
@@ -524,10 +544,14 @@ class MagNavCore:
         """(N, 2): the camera sample (x', r phi') each env's observation shows (after its latency)."""
         return self.cam[np.arange(self.num_envs), self._lat]
 
-    def _observe(self, idx: np.ndarray) -> np.ndarray:
-        obs = np.empty((len(idx), len(self.layout)), dtype=np.float32)
+    def _observe(self, idx: np.ndarray, layout: ObservationLayout | None = None,
+                 inv_scales: np.ndarray | None = None) -> np.ndarray:
+        """Observations of the envs ``idx`` in ``layout`` (default: the env's own)."""
+        if layout is None:
+            layout, inv_scales = self.layout, self._inv_scales
+        obs = np.empty((len(idx), len(layout)), dtype=np.float32)
         for row, i in enumerate(idx):
             _observe_row(obs[row], self.cam[i], self._lat[i], self.state[i], self.frame[i] * self.period,
-                         self.reference[i], self.command[i], self.prev_action[i], self.layout.codes,
-                         self.layout.args, self.period, self._inv_scales, self._enc_res)
+                         self.reference[i], self.command[i], self.prev_action[i], layout.codes,
+                         layout.args, self.period, inv_scales, self._enc_res)
         return obs

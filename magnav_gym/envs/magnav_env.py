@@ -51,6 +51,9 @@ class MagNavEnv(gym.Env):
     | 1   | a_theta  | theta_ref = a_theta * pi/2 rad   | theta_ref += a_theta * 0.267 rad per step |
 
     Out-of-range actions are clipped to [-1, 1]; NaN or infinite actions raise ``ValueError``.
+    With ``action.residual: mode3`` the action is a correction: the env applies
+    clip(a_mode3 + residual_scale * a, -1, 1), where a_mode3 is the paper's mode 3 run inside the env on the
+    measurements (``controllers/residual.py``); a = 0 is mode 3 exactly.
 
     ## Observation Space
 
@@ -97,7 +100,8 @@ class MagNavEnv(gym.Env):
     ``r = tracking + normal_force + action_rate + lost + excess`` (``envs/reward.py``), with the integrals
     taken over the physics substeps of the step (T_c = control period):
 
-    * ``tracking = -1.0 * (1/T_c) int ((x* - x) / 1 mm)^2 dt``
+    * ``tracking = -1.0 * (1/T_c) int ((x* - x) / 1 mm)^2 dt`` (with ``reward.tracking_power: p``, this mean
+      square to the power p/2: p = 1 charges the frame's RMS error, linearly)
     * ``normal_force = -0.5 * (1/T_c) int (N / 1 uN)^2 dt``
     * ``action_rate = -0.1 * |a_k - a_{k-1}|^2``
     * ``lost = -w_l * (frames left in the horizon)``, once, when the MO is lost (``reward.lost_weight``,
@@ -172,7 +176,8 @@ class MagNavEnv(gym.Env):
       another env's noise: trained policies of 0.1.0 saw slightly different noise; evaluations did not);
       ``sensor.processing_delay`` and ``drive.setpoint_bandwidth`` (off by default), with four more entries
       at the end of ``info["state"]`` (``physics.plant.STATE_FIELDS``: the command in force and the
-      filtered setpoints).
+      filtered setpoints); the residual action space (``action.residual``) and the tracking term's power
+      (``reward.tracking_power``), both off by default.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 30}

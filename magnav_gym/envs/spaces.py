@@ -16,6 +16,9 @@ def _f(default, unit, doc=""):
     return field(default=default, metadata={"unit": unit, "doc": doc})
 
 
+RESIDUAL_BASES = ("none", "mode3")
+
+
 @dataclass(frozen=True)
 class ActionParams:
     """How a = (a_x, a_theta) in [-1, 1]^2 becomes the drive setpoints (x_m_ref, theta_ref).
@@ -24,6 +27,11 @@ class ActionParams:
     ``incremental``: x_m_ref += a_x * x_step, theta_ref += a_theta * theta_step per frame, clipped to the
     ranges (x_step = 4 mm = 0.12 m/s over 1/30 s; theta_step = 8 rad/s over 1/30 s, docs/model.md §5.1 E8).
     Out-of-range actions are clipped to [-1, 1]; NaN or infinite actions raise ``ValueError``.
+
+    ``residual: mode3`` makes the action a correction to the paper's mode 3 (residual RL): the env runs
+    ``Mode3`` on what the rig measures (camera, encoders, reference: an absolute-frame observation of its
+    own, whatever frame the agent sees) and applies clip(a_mode3 + residual_scale * a, -1, 1), mapped as
+    above. ``info``, the action-rate term and the ``prev_action`` entries see that applied action.
     """
 
     mode: str = _f("absolute", "-", "'absolute' | 'incremental'")
@@ -31,10 +39,16 @@ class ActionParams:
     theta_range: float = _f(math.pi / 2, "rad", "setpoint for a_theta = +-1 (F has period pi)")
     x_step: float = _f(0.004, "m", "incremental mode: setpoint change for a_x = 1")
     theta_step: float = _f(8.0 / 30.0, "rad", "incremental mode: setpoint change for a_theta = 1")
+    residual: str = _f("none", "-", "'none', or 'mode3': the action is added to mode 3's (residual RL)")
+    residual_scale: float = _f(0.5, "-", "residual mode: applied action = clip(a_base + residual_scale * a)")
 
     def validate(self) -> None:
         if self.mode not in ("absolute", "incremental"):
             raise ParameterError(f"action.mode = {self.mode!r}: must be 'absolute' or 'incremental'")
+        if self.residual not in RESIDUAL_BASES:
+            raise ParameterError(f"action.residual = {self.residual!r}: must be one of {RESIDUAL_BASES}")
+        if not (math.isfinite(self.residual_scale) and 0 < self.residual_scale <= 2):
+            raise ParameterError(f"action.residual_scale = {self.residual_scale}: must be in (0, 2]")
         for k in ("x_range", "theta_range", "x_step", "theta_step"):
             v = getattr(self, k)
             if not (math.isfinite(v) and v > 0):
