@@ -9,7 +9,8 @@
 # linearly decaying learning rate; then, on two seeds each, batch 1024, gSDE, gamma 0.95, 3-step returns,
 # a fixed reward scale, a 200k buffer and checkpoint averaging; then layer-normalised critics,
 # `policy: LayerNormSACPolicy`, at a ratio of 1/16; then TQC, tqc.yaml, and CrossQ) did not
-# lift Er against mode 3 (agents/policies/sac/README.md), so these values stand.
+# lift Er against mode 3 (agents/policies/sac/README.md), so these values stand. What did lift it was
+# the reward's shape, in the env file: a tracking term linear in the frame's RMS error (tracking_power 1).
 MagNav-v0:
   env_kwargs:
     config: configs/env/train_general_sac.yaml

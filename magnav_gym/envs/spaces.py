@@ -32,6 +32,8 @@ class ActionParams:
     ``Mode3`` on what the rig measures (camera, encoders, reference: an absolute-frame observation of its
     own, whatever frame the agent sees) and applies clip(a_mode3 + residual_scale * a, -1, 1), mapped as
     above. ``info``, the action-rate term and the ``prev_action`` entries see that applied action.
+    Mode 3 keeps the branch it starts on: start the magnet tilted (``termination.initial_theta``; see
+    ``controllers/residual.py``).
     """
 
     mode: str = _f("absolute", "-", "'absolute' | 'incremental'")
