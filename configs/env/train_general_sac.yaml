@@ -1,9 +1,11 @@
 # Training env of the shipped SAC (configs/agents/sac.yaml): configs/env/train_general.yaml (the same
-# references, plant and sensing randomisation and interface as the shipped PPO) with a 2x heavier
-# normal-force weight (w_N = 10). Single-seed probes (agents/policies/sac/README.md): with PPO's w_N = 5
-# SAC settled at a normal load no lower than mode 3's (NMax ~1.0-1.1 uN after 1.5M steps); with w_N = 20
-# it loaded the wall least but tracked worse than mode 3 on the slow references (bench, transit,
-# triangle, point-to-point).
+# references, plant and sensing randomisation and interface as the shipped PPO) with a different reward:
+# the tracking term is the frame's RMS error, linear (tracking_power 1, weight 2), not its mean square,
+# and the normal-force weight is 2x PPO's (w_N = 10). Why (agents/policies/sac/README.md): with the
+# quadratic term, small errors have almost no slope next to the normal-force term, and SAC's Er stopped
+# at ~0.45-0.8 mm on the slow references whatever else was changed; at a 0.3 mm error the linear term
+# has 3.3x the quadratic one's slope. With PPO's w_N = 5 and the quadratic term, SAC settled
+# at a normal load no lower than mode 3's.
 profile: P
 scenario: train_mix
 action:
@@ -15,6 +17,8 @@ observation:
 termination:
   initial_theta: 1.4
 reward:
+  tracking_weight: 2.0
+  tracking_power: 1.0
   normal_weight: 10.0
   lost_weight: 50.0
 randomization:

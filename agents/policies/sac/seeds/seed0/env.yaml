@@ -232,8 +232,9 @@ observation:
   - 2
   - 4
 reward:
-  tracking_weight: 1.0
+  tracking_weight: 2.0
   error_scale: 0.001
+  tracking_power: 1.0
   normal_weight: 10.0
   normal_scale: 1.0e-06
   action_rate_weight: 0.1

@@ -232,8 +232,9 @@ config:
     - 2
     - 4
   reward:
-    tracking_weight: 1.0
+    tracking_weight: 2.0
     error_scale: 0.001
+    tracking_power: 1.0
     normal_weight: 10.0
     normal_scale: 1.0e-06
     action_rate_weight: 0.1
@@ -245,8 +246,8 @@ config:
     initial_theta: 1.4
 versions:
   python: 3.11.7
-  platform: Linux-6.18.44-fc-v1782-x86_64-with-glibc2.36
-  magnav-gym: 0.1.0
+  platform: Linux-6.18.44-fc-v2836-x86_64-with-glibc2.36
+  magnav-gym: 0.2.0
   numpy: 2.4.6
   scipy: 1.17.1
   numba: 0.68.1
@@ -260,25 +261,19 @@ argv:
 - train
 - --algo
 - sac
-- --config
-- /tmp/exp/cfg/sac_pA.yaml
 - --seed
 - '0'
+- --config
+- /tmp/probe/sac_p1.yaml
 - --out
-- /tmp/exp/PA
-- --checkpoint-every
-- '100000'
-- --eval-every
-- '100000'
-- --threads
-- '1'
+- runs/probe/p1w2/seed0
 train:
   algo: sac
   seed: 0
   total_timesteps: 2000000
   n_envs: 32
-  wall_seconds_this_run: 1504.4569263150042
-  env_steps_per_s: 1329.3833575539927
+  wall_seconds_this_run: 1174.21458428
+  env_steps_per_s: 1703.2661889703504
   hyperparameters:
     policy: MlpPolicy
     normalize: true
@@ -302,4 +297,4 @@ train:
   runs:
   - from_checkpoint: null
     env_steps: 2000000
-    wall_seconds: 1504.4569263150042
+    wall_seconds: 1174.21458428

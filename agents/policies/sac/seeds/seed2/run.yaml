@@ -219,6 +219,8 @@ config:
     theta_range: 1.5707963267948966
     x_step: 0.004
     theta_step: 0.26666666666666666
+    residual: none
+    residual_scale: 0.5
   observation:
     frame: relative
     preview_frames:
@@ -232,8 +234,9 @@ config:
     - 2
     - 4
   reward:
-    tracking_weight: 1.0
+    tracking_weight: 2.0
     error_scale: 0.001
+    tracking_power: 1.0
     normal_weight: 10.0
     normal_scale: 1.0e-06
     action_rate_weight: 0.1
@@ -245,8 +248,8 @@ config:
     initial_theta: 1.4
 versions:
   python: 3.11.7
-  platform: Linux-6.18.44-fc-v1782-x86_64-with-glibc2.36
-  magnav-gym: 0.1.0
+  platform: Linux-6.18.44-fc-v2836-x86_64-with-glibc2.36
+  magnav-gym: 0.2.0
   numpy: 2.4.6
   scipy: 1.17.1
   numba: 0.68.1
@@ -263,16 +266,14 @@ argv:
 - --seed
 - '2'
 - --out
-- runs/train/sac-general/seed2
-- --threads
-- '1'
+- runs/train/sac-linear/seed2
 train:
   algo: sac
   seed: 2
   total_timesteps: 2000000
   n_envs: 32
-  wall_seconds_this_run: 1535.6787405350042
-  env_steps_per_s: 1302.355725327834
+  wall_seconds_this_run: 1276.9505580349996
+  env_steps_per_s: 1566.2313528235934
   hyperparameters:
     policy: MlpPolicy
     normalize: true
@@ -296,4 +297,4 @@ train:
   runs:
   - from_checkpoint: null
     env_steps: 2000000
-    wall_seconds: 1535.6787405350042
+    wall_seconds: 1276.9505580349996
