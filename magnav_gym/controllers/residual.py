@@ -29,8 +29,9 @@ class ResidualBase:
     the setpoints now in force (N, 2), and returns (N, 2) actions in the env's action mapping."""
 
     def __init__(self, config: EnvConfig, n: int):
+        # only the entries mode 3 reads (no preview, no history): this observation is built every step
         own = replace(config,
-                      observation=replace(config.observation, frame="absolute", history_frames=()),
+                      observation=replace(config.observation, frame="absolute", preview_frames=(), history_frames=()),
                       action=replace(config.action, residual="none"))
         self.policy = make_policy(config.action.residual, own)
         self.layout: ObservationLayout = self.policy.layout
