@@ -40,6 +40,10 @@ VARIANTS = {  # plant models: every runtime switch of the kernel at least once
                                          "distribution": "uniform", "loc": 1.5, "sigma": 2.0, "minimum": 0,
                                          "maximum": 3}]},
     "P held-out families": {"scenario.kind": "family", "scenario.families": ["chirp", "transit", "triangle"]},
+    "P residual mode3, relative frame, linear tracking": {
+        "scenario": "train_mix", "action.mode": "incremental", "action.residual": "mode3",
+        "observation.frame": "relative", "observation.history_frames": [1, 4], "reward.tracking_power": 1.0,
+        "termination.initial_theta": 1.4},
 }
 
 

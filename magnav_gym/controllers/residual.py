@@ -10,7 +10,7 @@ integrator, last inverse solution) is one row per env, reset with the env.
 Mode 3 solves for the tilt in a window around the encoder's (``inverse.py``), so it keeps the branch it starts
 on: start the magnet tilted (``termination.initial_theta``, e.g. 1.4 rad as the shipped training envs do, or
 ``Mode3(config).reset_options()``). From MagNav-v0's flat magnet it stays on the high-load branch (Er 16 mm,
-NMax 2.5 uN on seed 0, against 1.3 mm and 1.1 uN from 1.4 rad), as the scripted ``Mode3`` does.
+NMax 2.5 uN on seed 0, against 1.25 mm and 1.09 uN from 1.4 rad), as the scripted ``Mode3`` does.
 """
 
 from __future__ import annotations
