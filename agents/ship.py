@@ -9,8 +9,10 @@ command line), ``train.json`` (timing), ``curve.csv`` (training-time evaluations
 The shipped seed is the median one, chosen before any benchmark is run and on the training distribution
 only: each seed runs 100 episodes of its own training env on seeds that neither training (12345) nor the
 benchmark (7) use, scored by the mean reward per step without the action-rate term,
--(Er / e_s)^2 - w_N (N_rms / N_s)^2; the seed with the median score is the shipped one (what ``--policy
-NAME`` loads). ``recipe.json`` records every seed, its score and the choice.
+-w_e (Er / e_s)^2 - w_N (N_rms / N_s)^2 with the recipe's weights (whatever its tracking power); the seed
+with the median score is the shipped one (what ``--policy NAME`` loads). ``recipe.json`` records every seed,
+its score and the choice. A folder that already holds a shipped recipe is replaced only with ``--replace``;
+every seed is checked and scored before anything is written.
 """
 
 from __future__ import annotations
@@ -48,29 +50,44 @@ def selection_score(model: Path, episodes: int = SELECTION_EPISODES) -> float:
 SUITES = ("benchmark", "constrained")  # which evaluation a recipe is for (magnav benchmark / magnav constrained)
 
 
-def ship(run_dir: str | Path, name: str, dest: str | Path | None = None, suite: str = "benchmark") -> Path:
+def ship(run_dir: str | Path, name: str, dest: str | Path | None = None, suite: str = "benchmark",
+         replace: bool = False) -> Path:
+    """Copy the seeds of ``run_dir`` to ``dest`` (default ``agents/policies/NAME``) and choose the shipped one.
+    A destination that already holds a shipped recipe is replaced only with ``replace=True``; its seeds that
+    the new recipe lacks are removed then, so the folder never mixes two recipes."""
     if suite not in SUITES:
         raise ValueError(f"suite {suite!r}: one of {SUITES}")
     run = Path(run_dir)
+    if not (run / "recipe.json").is_file():
+        raise FileNotFoundError(f"{run / 'recipe.json'} not found: run `magnav train --seeds ... --out {run}` first")
     rec = json.loads((run / "recipe.json").read_text())
     root = Path(dest) if dest else Path(__file__).resolve().parent / "policies" / name
+    if (root / "recipe.json").is_file() and not replace:
+        raise FileExistsError(f"{root} already holds a shipped recipe: pass --replace to replace it "
+                              "(the git history keeps the old one), or --dest for a new folder")
+    # Check and score every seed before anything is written, so a missing file or a model that does not
+    # load leaves the destination as it was.
     scores = {}
+    for s in rec["seeds"]:
+        src = run / f"seed{s}"
+        for f in FILES:
+            if not (src / f).is_file():
+                raise FileNotFoundError(f"{src / f} missing: was seed {s} trained to the end?")
+        scores[s] = selection_score(src / "model.zip")
+        print(f"seed {s}: selection score {scores[s]:.4f}")
+    keep = {f"seed{s}" for s in rec["seeds"]}
+    for old in (root / "seeds").glob("seed*"):  # the replaced recipe's seeds that this one lacks
+        if old.name not in keep:
+            shutil.rmtree(old)
     for s in rec["seeds"]:
         src = run / f"seed{s}"
         dst = root / "seeds" / f"seed{s}"
         dst.mkdir(parents=True, exist_ok=True)
-        for f in FILES:
-            if not (src / f).is_file():
-                raise FileNotFoundError(f"{src / f} missing: was seed {s} trained to the end?")
+        for f in FILES + tuple(f for f in OPTIONAL_FILES if (src / f).is_file()):
             shutil.copy2(src / f, dst / f)
-        for f in OPTIONAL_FILES:
-            if (src / f).is_file():
-                shutil.copy2(src / f, dst / f)
         cfg = yaml.safe_load((src / "run.yaml").read_text())["config"]
         (dst / "env.yaml").write_text("# The resolved env this seed was trained in (magnav train wrote it to "
                                       "run.yaml).\n" + yaml.safe_dump(cfg, sort_keys=False))
-        scores[s] = selection_score(dst / "model.zip")
-        print(f"seed {s}: selection score {scores[s]:.4f}")
     order = sorted(scores, key=lambda k: scores[k])
     median = order[(len(order) - 1) // 2]  # the lower median for an even count
     out = {"name": name, "algo": rec["algo"], "seeds": rec["seeds"], "shipped_seed": median, "suite": suite,
@@ -100,11 +117,17 @@ def main(argv=None) -> int:
     ap.add_argument("run_dir", help="output folder of `magnav train --seeds ...`")
     ap.add_argument("name", help="policy name (folder under agents/policies/)")
     ap.add_argument("--dest", default=None, help="destination folder (default agents/policies/NAME)")
+    ap.add_argument("--replace", action="store_true",
+                    help="replace the recipe already shipped in the destination (refused otherwise)")
     ap.add_argument("--suite", default="benchmark", choices=SUITES,
                     help="the evaluation the recipe is for: magnav benchmark (general tracking) or magnav "
                          "constrained (MagNav-LowLoad-v0)")
     args = ap.parse_args(argv)
-    ship(args.run_dir, args.name, args.dest, args.suite)
+    try:
+        ship(args.run_dir, args.name, args.dest, args.suite, replace=args.replace)
+    except (FileExistsError, FileNotFoundError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
     return 0
 
 

@@ -202,3 +202,38 @@ def test_ppo_lagrangian_raises_the_multiplier_when_the_cost_exceeds_the_budget(t
     lams = [float(r.split(",")[1]) for r in rows[1:]]
     assert lams[-1] > lams[0] >= 0.0
     assert json.loads((out / "train.json").read_text())["hyperparameters"]["lagrangian"]["budget"] == 0.0
+
+
+def test_ship_refuses_to_replace_a_shipped_recipe_and_writes_nothing_on_a_bad_run(tmp_path, monkeypatch):
+    import shutil
+    from pathlib import Path
+
+    from magnav_agents import ship as ship_mod
+
+    real = ship_mod.selection_score
+    monkeypatch.setattr(ship_mod, "selection_score", lambda model: real(model, episodes=4))
+    src = Path(ship_mod.__file__).resolve().parent / "policies" / "ppo" / "seeds" / "seed0"
+    run = tmp_path / "run"
+    shutil.copytree(src, run / "seed0")
+    (run / "recipe.json").write_text(json.dumps({"algo": "ppo", "seeds": [0]}))
+    dest = tmp_path / "policy"
+    (dest / "seeds" / "seed9").mkdir(parents=True)
+    (dest / "recipe.json").write_text('{"old": true}')
+    (dest / "README.md").write_text("kept")
+
+    with pytest.raises(FileExistsError, match="--replace"):
+        ship_mod.ship(run, "p", dest)
+    assert (dest / "recipe.json").read_text() == '{"old": true}' and (dest / "seeds" / "seed9").is_dir()
+    assert ship_mod.main([str(run), "p", "--dest", str(dest)]) == 2
+
+    (run / "seed0" / "train.json").unlink()  # an unfinished seed: refused before anything is touched
+    with pytest.raises(FileNotFoundError, match="trained to the end"):
+        ship_mod.ship(run, "p", dest, replace=True)
+    assert (dest / "recipe.json").read_text() == '{"old": true}' and (dest / "seeds" / "seed9").is_dir()
+
+    shutil.copy2(src / "train.json", run / "seed0" / "train.json")
+    ship_mod.ship(run, "p", dest, replace=True)
+    rec = json.loads((dest / "recipe.json").read_text())
+    assert rec["shipped_seed"] == 0 and rec["seeds"] == [0]
+    assert not (dest / "seeds" / "seed9").exists() and (dest / "README.md").read_text() == "kept"
+    assert (dest / "seeds" / "seed0" / "model.zip").read_bytes() == (src / "model.zip").read_bytes()
