@@ -10,7 +10,8 @@
 # a fixed reward scale, a 200k buffer and checkpoint averaging; then layer-normalised critics,
 # `policy: LayerNormSACPolicy`, at a ratio of 1/16; then TQC, tqc.yaml, and CrossQ) did not
 # lift Er against mode 3 (agents/policies/sac/README.md), so these values stand. What did lift it was
-# the reward's shape, in the env file: a tracking term linear in the frame's RMS error (tracking_power 1).
+# the reward, in the env file: a tracking term linear in the frame's RMS error (tracking_power 1), then a
+# normal-force weight of 20 (with w_N 10 SAC pushed with the tilt, which fell short on the robustness task).
 MagNav-v0:
   env_kwargs:
     config: configs/env/train_general_sac.yaml

@@ -6,6 +6,8 @@
 # mode 3 (probability of improvement 0.585 and 0.764, against 0.810 for sac's five seeds on the same
 # trials) and ran 4-5x slower than SAC (614-679 env-steps/s against 2 936-2 995 on that VM, two at a
 # time and beside another job for the first 22 min: 49-54 min per seed, over sac's 45 min budget).
+# That probe ran in the env of the time (the quadratic tracking term, w_N 10); the env file has
+# changed since with the SAC recipe (linear tracking, w_N 20), so this file now trains TQC in that one.
 MagNav-v0:
   env_kwargs:
     config: configs/env/train_general_sac.yaml

@@ -219,6 +219,8 @@ config:
     theta_range: 1.5707963267948966
     x_step: 0.004
     theta_step: 0.26666666666666666
+    residual: none
+    residual_scale: 0.5
   observation:
     frame: relative
     preview_frames:
@@ -235,7 +237,7 @@ config:
     tracking_weight: 2.0
     error_scale: 0.001
     tracking_power: 1.0
-    normal_weight: 10.0
+    normal_weight: 20.0
     normal_scale: 1.0e-06
     action_rate_weight: 0.1
     normal_limit: 3.0e-06
@@ -264,16 +266,16 @@ argv:
 - --seed
 - '0'
 - --config
-- /tmp/probe/sac_p1.yaml
+- /tmp/probe/sac_wn20.yaml
 - --out
-- runs/probe/p1w2/seed0
+- runs/probe/wn20/seed0
 train:
   algo: sac
   seed: 0
   total_timesteps: 2000000
   n_envs: 32
-  wall_seconds_this_run: 1174.21458428
-  env_steps_per_s: 1703.2661889703504
+  wall_seconds_this_run: 1052.7555564890026
+  env_steps_per_s: 1899.7762468906926
   hyperparameters:
     policy: MlpPolicy
     normalize: true
@@ -297,4 +299,4 @@ train:
   runs:
   - from_checkpoint: null
     env_steps: 2000000
-    wall_seconds: 1174.21458428
+    wall_seconds: 1052.7555564890026

@@ -219,6 +219,8 @@ action:
   theta_range: 1.5707963267948966
   x_step: 0.004
   theta_step: 0.26666666666666666
+  residual: none
+  residual_scale: 0.5
 observation:
   frame: relative
   preview_frames:
@@ -235,7 +237,7 @@ reward:
   tracking_weight: 2.0
   error_scale: 0.001
   tracking_power: 1.0
-  normal_weight: 10.0
+  normal_weight: 20.0
   normal_scale: 1.0e-06
   action_rate_weight: 0.1
   normal_limit: 3.0e-06

@@ -219,6 +219,8 @@ config:
     theta_range: 1.5707963267948966
     x_step: 0.004
     theta_step: 0.26666666666666666
+    residual: none
+    residual_scale: 0.5
   observation:
     frame: relative
     preview_frames:
@@ -235,7 +237,7 @@ config:
     tracking_weight: 2.0
     error_scale: 0.001
     tracking_power: 1.0
-    normal_weight: 10.0
+    normal_weight: 20.0
     normal_scale: 1.0e-06
     action_rate_weight: 0.1
     normal_limit: 3.0e-06
@@ -264,16 +266,16 @@ argv:
 - --seed
 - '1'
 - --config
-- /tmp/probe/sac_p1.yaml
+- /tmp/probe/sac_wn20.yaml
 - --out
-- runs/probe/p1w2/seed1
+- runs/probe/wn20/seed1
 train:
   algo: sac
   seed: 1
   total_timesteps: 2000000
   n_envs: 32
-  wall_seconds_this_run: 1145.274822255
-  env_steps_per_s: 1746.3057435088642
+  wall_seconds_this_run: 1063.9001441520013
+  env_steps_per_s: 1879.8756734769804
   hyperparameters:
     policy: MlpPolicy
     normalize: true
@@ -297,4 +299,4 @@ train:
   runs:
   - from_checkpoint: null
     env_steps: 2000000
-    wall_seconds: 1145.274822255
+    wall_seconds: 1063.9001441520013

@@ -237,7 +237,7 @@ config:
     tracking_weight: 2.0
     error_scale: 0.001
     tracking_power: 1.0
-    normal_weight: 10.0
+    normal_weight: 20.0
     normal_scale: 1.0e-06
     action_rate_weight: 0.1
     normal_limit: 3.0e-06
@@ -266,14 +266,14 @@ argv:
 - --seed
 - '2'
 - --out
-- runs/train/sac-linear/seed2
+- runs/train/sac-wn20/seed2
 train:
   algo: sac
   seed: 2
   total_timesteps: 2000000
   n_envs: 32
-  wall_seconds_this_run: 1276.9505580349996
-  env_steps_per_s: 1566.2313528235934
+  wall_seconds_this_run: 1663.352545421003
+  env_steps_per_s: 1202.3909215792794
   hyperparameters:
     policy: MlpPolicy
     normalize: true
@@ -297,4 +297,4 @@ train:
   runs:
   - from_checkpoint: null
     env_steps: 2000000
-    wall_seconds: 1276.9505580349996
+    wall_seconds: 1663.352545421003

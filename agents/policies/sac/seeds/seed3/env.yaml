@@ -237,7 +237,7 @@ reward:
   tracking_weight: 2.0
   error_scale: 0.001
   tracking_power: 1.0
-  normal_weight: 10.0
+  normal_weight: 20.0
   normal_scale: 1.0e-06
   action_rate_weight: 0.1
   normal_limit: 3.0e-06

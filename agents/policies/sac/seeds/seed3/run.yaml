@@ -237,7 +237,7 @@ config:
     tracking_weight: 2.0
     error_scale: 0.001
     tracking_power: 1.0
-    normal_weight: 10.0
+    normal_weight: 20.0
     normal_scale: 1.0e-06
     action_rate_weight: 0.1
     normal_limit: 3.0e-06
@@ -266,14 +266,14 @@ argv:
 - --seed
 - '3'
 - --out
-- runs/train/sac-linear/seed3
+- runs/train/sac-wn20/seed3
 train:
   algo: sac
   seed: 3
   total_timesteps: 2000000
   n_envs: 32
-  wall_seconds_this_run: 1245.1798299450002
-  env_steps_per_s: 1606.1937014257132
+  wall_seconds_this_run: 1652.963606641999
+  env_steps_per_s: 1209.947993993048
   hyperparameters:
     policy: MlpPolicy
     normalize: true
@@ -297,4 +297,4 @@ train:
   runs:
   - from_checkpoint: null
     env_steps: 2000000
-    wall_seconds: 1245.1798299450002
+    wall_seconds: 1652.963606641999

@@ -237,7 +237,7 @@ config:
     tracking_weight: 2.0
     error_scale: 0.001
     tracking_power: 1.0
-    normal_weight: 10.0
+    normal_weight: 20.0
     normal_scale: 1.0e-06
     action_rate_weight: 0.1
     normal_limit: 3.0e-06
@@ -266,14 +266,14 @@ argv:
 - --seed
 - '4'
 - --out
-- runs/train/sac-linear/seed4
+- runs/train/sac-wn20/seed4
 train:
   algo: sac
   seed: 4
   total_timesteps: 2000000
   n_envs: 32
-  wall_seconds_this_run: 1482.9729665719988
-  env_steps_per_s: 1348.6422511282503
+  wall_seconds_this_run: 1652.5501189509996
+  env_steps_per_s: 1210.250737369196
   hyperparameters:
     policy: MlpPolicy
     normalize: true
@@ -297,4 +297,4 @@ train:
   runs:
   - from_checkpoint: null
     env_steps: 2000000
-    wall_seconds: 1482.9729665719988
+    wall_seconds: 1652.5501189509996
