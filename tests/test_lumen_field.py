@@ -292,3 +292,134 @@ def test_force_on_the_extensions_of_the_edges():
         ref = _magpylib_kelvin_force(pts, pose)
         err = np.linalg.norm(lumen_force(pts, pose, P) - ref, axis=1) / np.linalg.norm(ref, axis=1)
         assert err.max() <= 1e-6, f"{err.max():.2e}"
+
+
+# ------------------------------------------------------------------------------------------- force table
+from magnav_gym.physics import lumen_table  # noqa: E402
+from magnav_gym.physics.lumen_table import lumen_force_table  # noqa: E402
+
+FULL_SCALE = 2.5e-6  # N, docs/model.md §1.4
+
+
+def _floor_points(rng, n, poses, reach):
+    """World (x, y) of the MO on the floor at yaw-frame offsets uniform in [-reach, reach]^2."""
+    u, v = rng.uniform(-reach, reach, n), rng.uniform(-reach, reach, n)
+    c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
+    return poses[:, :2] + np.stack([c * u - s * v, s * u + c * v], axis=1)
+
+
+def _table_error(tab, n, seed):
+    """max and mean over n random floor points (in the table's range, random poses) of
+    max_i |F_table,i - F_exact,i| / 2.5 uN."""
+    rng = np.random.default_rng(seed)
+    poses = _random_poses(rng, n)
+    xy = _floor_points(rng, n, poses, tab.half_range)
+    exact = lumen_force(np.column_stack([xy, np.full(n, Z_MO)]), poses, P)
+    err = np.abs(tab.force(xy, poses) - exact).max(axis=1) / FULL_SCALE
+    return err.max(), err.mean()
+
+
+@pytest.fixture(scope="module")
+def small_table(tmp_path_factory):
+    """A coarse table (R = 15 mm, 1 mm, 3 deg: 0.04 s to build) for the contracts of the table code."""
+    return lumen_force_table(P, half_range=0.015, step=1e-3, theta_step=math.radians(3.0))
+
+
+def test_table_nodes_are_the_exact_force(small_table):
+    """On the grid nodes (u_i, v_j, theta_l) the table is the closed form, to float32 rounding (6e-8)."""
+    tab = small_table
+    rng = np.random.default_rng(10)
+    n_u, n_v, n_t = tab.data.shape[2], tab.data.shape[1], tab.data.shape[0]
+    i, j, k = rng.integers(0, n_u - 1, 200), rng.integers(0, n_v - 1, 200), rng.integers(0, n_t, 200)
+    u, v, t = -tab.half_range + i * tab.step, j * tab.step, k * tab.theta_step
+    G = tab.lookup(u, v, t)
+    exact = lumen_force(np.stack([u, v, np.full(200, Z_MO)], axis=1), np.stack(
+        [np.zeros(200), np.zeros(200), np.zeros(200), t], axis=1), P) / P.force_constant
+    np.testing.assert_allclose(G, exact, rtol=0, atol=1e-7 * np.abs(exact).max())
+
+
+def test_table_symmetries_and_period(small_table):
+    """The lookup outside the stored domain (v < 0, theta < 0, any theta) applies the exact symmetries: it
+    equals the mapped lookup, and the exact force at the same points to the table's error."""
+    tab = small_table
+    rng = np.random.default_rng(11)
+    n = 500
+    u, v = rng.uniform(-0.015, 0.015, n), rng.uniform(0, 0.015, n)
+    t = rng.uniform(0, math.pi / 2, n)
+    G = tab.lookup(u, v, t)
+    np.testing.assert_array_equal(tab.lookup(u, -v, t), G * [1, -1, 1])
+    np.testing.assert_array_equal(tab.lookup(-u, v, -t), G * [-1, 1, 1])
+    np.testing.assert_array_equal(tab.lookup(-u, -v, -t), G * [-1, -1, 1])
+    for shift in (math.pi, -math.pi, 3 * math.pi):
+        np.testing.assert_allclose(tab.lookup(u, v, t + shift), G, rtol=0, atol=1e-9 * np.abs(G).max())
+
+
+def test_table_beyond_its_range_is_exact(small_table):
+    """|u| or |v| >= R: the exact closed form, and no jump at the edge beyond the interpolation error."""
+    tab = small_table
+    R = tab.half_range
+    u = np.array([R, -R - 1e-4, 0.003, -0.02, 0.05])
+    v = np.array([0.001, -0.004, R, -R, 0.0])
+    t = np.array([0.3, -1.2, 0.7, 2.0, 0.1])
+    exact = lumen_force(np.stack([u, v, np.full(5, Z_MO)], axis=1),
+                        np.stack([np.zeros(5), np.zeros(5), np.zeros(5), t], axis=1), P) / P.force_constant
+    np.testing.assert_allclose(tab.lookup(u, v, t), exact, rtol=1e-14, atol=0)
+    inside = tab.lookup(R - 1e-9, 0.002, 0.4)
+    edge = tab.lookup(R + 1e-9, 0.002, 0.4)
+    assert np.abs(inside - edge).max() * P.force_constant < 1e-3 * FULL_SCALE
+
+
+def test_table_error_falls_as_the_grid_squared():
+    """Trilinear interpolation: halving every step divides the error by ~4 (measured: max 4.3, mean 4.05;
+    3.7-4.7 over other seeds), so the measured error is the interpolation's and not a bug's (a wrong index
+    or weight does not converge)."""
+    coarse = lumen_force_table(P, half_range=0.012, step=1e-3, theta_step=math.radians(4.0))
+    fine = lumen_force_table(P, half_range=0.012, step=5e-4, theta_step=math.radians(2.0))
+    (ec, mc), (ef, mf) = _table_error(coarse, 4000, 12), _table_error(fine, 4000, 12)
+    assert 3.0 < ec / ef < 5.0 and 3.0 < mc / mf < 5.0, (ec, ef, mc, mf)
+
+
+@pytest.mark.slow
+def test_default_table_error():
+    """The default table (R = 30 mm, 0.25 mm, 1 deg, float32, 32 MB) against the exact force at 20 000
+    random floor points and poses: measured max 4.5e-4 (5.0e-4 on 200 000 points) and mean 1.6e-5 of the
+    2.5 uN full scale (docs/model.md §7.4; largest within 10 mm of the magnet, where the force is). Bounds
+    6e-4 and 3e-5."""
+    tab = lumen_force_table(P)
+    assert tab.data.shape == (91, 121, 241, 3) and tab.data.dtype == np.float32
+    worst, mean = _table_error(tab, 20000, 13)
+    assert worst < 6e-4 and mean < 3e-5, (worst, mean)
+
+
+def test_table_disk_cache_roundtrip_and_corrupt_file(tmp_path, monkeypatch):
+    monkeypatch.setenv("MAGNAV_CACHE_DIR", str(tmp_path))
+    lumen_table._cached.cache_clear()
+    kw = dict(half_range=0.01, step=1e-3, theta_step=math.radians(5.0))
+    built = lumen_force_table(P, **kw)
+    files = list(tmp_path.glob("lumen_force_table_*.npy"))
+    assert len(files) == 1 and not list(tmp_path.glob(".*tmp"))
+    lumen_table._cached.cache_clear()
+    assert np.array_equal(lumen_force_table(P, **kw).data, built.data)
+    files[0].write_bytes(b"not a numpy file")
+    lumen_table._cached.cache_clear()
+    assert np.array_equal(lumen_force_table(P, **kw).data, built.data)
+    lumen_table._cached.cache_clear()
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(step=0.0), "step = 0.0 must be a finite number > 0"),
+    (dict(theta_step=float("nan")), "theta_step = nan"),
+    (dict(half_range=0.1, step=1e-5), "MB .* at most 400 MB; use coarser steps"),
+])
+def test_table_bad_grid_is_refused(kwargs, match):
+    with pytest.raises(UserInputError, match=match):
+        lumen_force_table(P, **kwargs)
+
+
+def test_table_force_bad_input(small_table):
+    with pytest.raises(UserInputError, match=r"xy must have shape \(n, 2\)"):
+        small_table.force(np.zeros((3, 3)), (0, 0, 0, 0))
+    with pytest.raises(UserInputError, match="pose must be finite"):
+        small_table.force(np.zeros((1, 2)), (0, np.nan, 0, 0))
+    with pytest.raises(UserInputError, match="params must be a PlantParams"):
+        lumen_force_table(object())
