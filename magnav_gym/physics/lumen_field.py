@@ -112,7 +112,10 @@ def cuboid_jacobian_local(x, y, z, a, b, c):
 @nb.njit(cache=True)
 def lumen_half_grad_h2(dx, dy, dz, psi, theta, a, b, c):
     """(1/2) grad |h|^2 = J h (1/m, world frame) at offset p - r_m from the magnet at yaw psi, tilt theta."""
-    u, v = to_yaw_frame(dx, dy, psi)
+    cp = math.cos(psi)
+    sp = math.sin(psi)
+    u = cp * dx + sp * dy  # R_z(psi)^T (dx, dy), as to_yaw_frame
+    v = cp * dy - sp * dx
     ct = math.cos(theta)
     st = math.sin(theta)
     lx = ct * u - st * dz  # R_y(theta)^T (u, v, dz)
@@ -122,8 +125,8 @@ def lumen_half_grad_h2(dx, dy, dz, psi, theta, a, b, c):
     gx = jxx * hx + jxy * hy + jxz * hz
     gy = jxy * hx + jyy * hy + jyz * hz
     gz = jxz * hx + jyz * hy + jzz * hz
-    gu, gv = from_yaw_frame(ct * gx + st * gz, gy, psi)
-    return gu, gv, ct * gz - st * gx
+    gu = ct * gx + st * gz  # R_y(theta) g, then R_z(psi)
+    return cp * gu - sp * gy, sp * gu + cp * gy, ct * gz - st * gx
 
 
 @nb.njit(cache=True)

@@ -29,7 +29,7 @@ import numpy as np
 
 from ..params import PlantParams, UserInputError
 from .forces import cache_dir, wrap_half_pi
-from .lumen_field import _checked, from_yaw_frame, lumen_half_grad_h2, to_yaw_frame
+from .lumen_field import _checked, lumen_half_grad_h2
 
 TABLE_FORMAT = 1  # bump when the field or force kernels change: invalidates the disk cache
 HALF_RANGE = 0.03  # m, R
@@ -97,10 +97,10 @@ def lumen_table_lookup(data, meta, u, v, theta):
 @nb.njit(cache=True)
 def lumen_table_world(data, meta, dx, dy, psi, theta):
     """World-frame G at horizontal offset (dx, dy) = MO - magnet centre, magnet yaw psi and tilt theta."""
-    u, v = to_yaw_frame(dx, dy, psi)
-    gu, gv, gz = lumen_table_lookup(data, meta, u, v, theta)
-    gx, gy = from_yaw_frame(gu, gv, psi)
-    return gx, gy, gz
+    cp = math.cos(psi)
+    sp = math.sin(psi)
+    gu, gv, gz = lumen_table_lookup(data, meta, cp * dx + sp * dy, cp * dy - sp * dx, theta)
+    return cp * gu - sp * gv, sp * gu + cp * gv, gz
 
 
 @nb.njit(cache=True)
