@@ -423,3 +423,41 @@ def test_table_force_bad_input(small_table):
         small_table.force(np.zeros((1, 2)), (0, np.nan, 0, 0))
     with pytest.raises(UserInputError, match="params must be a PlantParams"):
         lumen_force_table(object())
+
+
+def test_jacobian_and_force_against_quadrature_of_the_face_charges():
+    """The analytic Jacobian against an independent route with no differencing: the face charges +-M on
+    z' = +-c integrated numerically (scipy dblquad), h = (1/4 pi) sum +-int (r - r') / rho^3 dA' and
+    dh_i/dx_j = (1/4 pi) sum +-int (delta_ij - 3 d_i d_j / rho^2) / rho^3 dA'. A 20 x 10 x 5 mm magnet
+    (no axis symmetry), 2 points 12-30 mm from its centre: J and J h to 1e-11 (measured 2e-15 and 2e-14)."""
+    import warnings
+
+    from scipy.integrate import dblquad
+
+    from magnav_gym.physics.field import cuboid_h_local
+    from magnav_gym.physics.lumen_field import cuboid_jacobian_local
+
+    a, b, c = 0.01, 0.005, 0.0025
+    rng = np.random.default_rng(14)
+    for _ in range(2):
+        p = rng.normal(size=3)
+        p *= rng.uniform(0.012, 0.03) / np.linalg.norm(p)
+        h, J = np.zeros(3), np.zeros((3, 3))
+        for zf, sign in ((c, 1.0), (-c, -1.0)):
+            def integral(f):
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")  # QUADPACK's round-off note at epsrel 1e-12
+                    return sign * dblquad(lambda yq, xq: f(p - np.array([xq, yq, zf])), -a, a, -b, b,
+                                          epsabs=0, epsrel=1e-12)[0] / (4 * math.pi)
+            for i in range(3):
+                h[i] += integral(lambda d, i=i: d[i] / (d @ d) ** 1.5)
+                for j in range(i, 3):
+                    J[i, j] += integral(lambda d, i=i, j=j: (float(i == j) - 3 * d[i] * d[j] / (d @ d))
+                                        / (d @ d) ** 1.5)
+        J = np.triu(J) + np.triu(J, 1).T
+        ha = np.array(cuboid_h_local(*p, a, b, c))
+        jxx, jxy, jxz, jyy, jyz, jzz = cuboid_jacobian_local(*p, a, b, c)
+        Ja = np.array([[jxx, jxy, jxz], [jxy, jyy, jyz], [jxz, jyz, jzz]])
+        assert np.linalg.norm(h - ha) < 1e-11 * np.linalg.norm(h)
+        assert np.linalg.norm(J - Ja) < 1e-11 * np.linalg.norm(J)
+        assert np.linalg.norm(J @ h - Ja @ ha) < 1e-11 * np.linalg.norm(J @ h)
