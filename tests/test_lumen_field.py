@@ -190,8 +190,9 @@ def test_yaw_equivariance(alpha):
 @pytest.mark.parametrize("dist", [0.15, 0.3])
 def test_far_field_is_dipole_force(dist):
     """|p - r_m| >> L: F -> (mu0 chi V / 2) grad |H_dip|^2, H_dip = (3 (m . r^) r^ - m) / (4 pi r^3),
-    m = M V_mag (sin t cos p, sin t sin p, cos t). For a cube the error falls as (L / r)^4 (no quadrupole);
-    bound 3 (L/r)^4, and it must shrink with distance. grad |H_dip|^2 by central differences (step r 1e-5)."""
+    m = M V_mag (sin t cos p, sin t sin p, cos t). For a cube the error falls as (L / r)^4 (no quadrupole):
+    measured max err / (L/r)^4 = 0.706, 0.722, 0.725, 0.728 at 60, 100, 150, 300 mm (2000 random directions
+    and poses); bounds 0.5-1.0. grad |H_dip|^2 by central differences (step r 1e-5)."""
     rng = np.random.default_rng(int(dist * 100))
     poses = _random_poses(rng, 200)
     d = rng.normal(size=(200, 3))
@@ -211,8 +212,7 @@ def test_far_field_is_dipole_force(dist):
     Fd = 0.5 * MU0 * P.mo.chi_effective * P.mo.volume * grad
     err = np.linalg.norm(lumen_force(pts, poses, P) - Fd, axis=1) / np.linalg.norm(Fd, axis=1)
     L = max(SIDES)
-    assert err.max() < 3.0 * (L / dist) ** 4, f"{err.max():.2e}"
-    assert err.max() > 1e-3 * (L / dist) ** 4  # the finite size is seen: it is the cube's force
+    assert 0.5 < err.max() / (L / dist) ** 4 < 1.0, f"{err.max():.2e}"  # the cube's finite size, exactly
 
 
 def test_field_is_divergence_and_curl_free():
