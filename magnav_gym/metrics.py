@@ -8,14 +8,23 @@ integrals are accumulated over the physics substeps (so metrics do not depend on
     In         = int_0^T N(t)^2 dt                        N^2 s  normal-load index
     NMax       = max_t N(t)                               N      peak normal force
     N_rms      = sqrt(In / T)                             N      horizon-independent load (C3)
+    NMax_late  = max_{t >= T_LATE} N(t)                   N      peak load the start pose does not pin
     T_over     = time with N > N_max                      s
     smoothness = (1/K) sum_k |a_k - a_{k-1}|^2            -      mean squared action change per frame
     T          = K * T_c                                  s      episode duration (K frames)
 
 The integrals use the substep grid (right-rectangle rule), a refinement of the paper's 0.01 s log.
+
+NMax_late is the peak over the frames that start at t >= T_LATE = 0.5 s (frame k covers (k T_c, (k+1) T_c]),
+NaN for an episode shorter than that. NMax can be the load at t = 0, set by the start pose rather than by
+the controller: the shipped learned controllers start with the magnet under the MO at 1.483 rad (0.675 uN)
+and peak within their first 4 frames (mc, 5 trials of seed 8), then stay below it. 0.5 s (15 frames at 30 Hz) is clear of that
+transient, so NMax_late ranks the load the controller itself causes (docs/model.md §1.14).
 """
 
 from __future__ import annotations
+
+import math
 
 import numba as nb
 import numpy as np
@@ -23,12 +32,14 @@ import numpy as np
 from .params import UserInputError
 from .physics.plant import D_E2_INT, D_E_ABS_MAX, D_N2_INT, D_N_MAX, D_N_OVER_TIME
 
-KEYS = ("Er", "ErMax", "In", "NMax", "N_rms", "T_over", "smoothness", "T")
+KEYS = ("Er", "ErMax", "In", "NMax", "N_rms", "T_over", "smoothness", "T", "NMax_late")
 UNITS = {"Er": "m", "ErMax": "m", "In": "N^2 s", "NMax": "N", "N_rms": "N", "T_over": "s",
-         "smoothness": "-", "T": "s"}
+         "smoothness": "-", "T": "s", "NMax_late": "N"}
 # how reports show each metric: (factor from SI, unit shown)
 DISPLAY = {"Er": (1e3, "mm"), "ErMax": (1e3, "mm"), "In": (1.0, "N^2 s"), "NMax": (1e6, "uN"),
-           "N_rms": (1e6, "uN"), "T_over": (1.0, "s"), "smoothness": (1.0, "-"), "T": (1.0, "s")}
+           "N_rms": (1e6, "uN"), "T_over": (1.0, "s"), "smoothness": (1.0, "-"), "T": (1.0, "s"),
+           "NMax_late": (1e6, "uN")}
+T_LATE = 0.5  # s, start of NMax_late's window
 
 
 def fmt(key: str, value) -> str:
@@ -38,7 +49,7 @@ def fmt(key: str, value) -> str:
     f, _ = DISPLAY[key]
     return f"{value:.3e}" if key == "In" else f"{value * f:.3f}"
 
-_E2, _EMAX, _N2, _NMAX, _NOVER, _DA2, _K = range(7)
+_E2, _EMAX, _N2, _NMAX, _NOVER, _DA2, _K, _NLATE, _KLATE = range(9)  # _KLATE: first frame of NMax_late
 
 
 @nb.njit(cache=True)
@@ -52,6 +63,8 @@ def accumulate(acc, d, da2):
         acc[_NMAX] = d[D_N_MAX]
     acc[_NOVER] += d[D_N_OVER_TIME]
     acc[_DA2] += da2
+    if acc[_K] >= acc[_KLATE] and d[D_N_MAX] > acc[_NLATE]:
+        acc[_NLATE] = d[D_N_MAX]
     acc[_K] += 1.0
 
 
@@ -60,10 +73,13 @@ class MetricAccumulator:
 
     def __init__(self, n: int, period: float):
         self.period = float(period)
-        self.acc = np.zeros((n, 7))
+        self.first_late = float(math.ceil(T_LATE / self.period - 1e-9))
+        self.acc = np.zeros((n, 9))
+        self.acc[:, _KLATE] = self.first_late
 
     def reset(self, idx) -> None:
         self.acc[idx] = 0.0
+        self.acc[idx, _KLATE] = self.first_late
 
     def update(self, diag: np.ndarray, actions: np.ndarray | None = None,
                prev_actions: np.ndarray | None = None) -> None:
@@ -79,8 +95,9 @@ class MetricAccumulator:
             er = np.sqrt(a[:, _E2] / t)
             nrms = np.sqrt(a[:, _N2] / t)
             smooth = a[:, _DA2] / k
+        late = np.where(k > a[:, _KLATE], a[:, _NLATE], np.nan)
         return {"Er": er, "ErMax": a[:, _EMAX].copy(), "In": a[:, _N2].copy(), "NMax": a[:, _NMAX].copy(),
-                "N_rms": nrms, "T_over": a[:, _NOVER].copy(), "smoothness": smooth, "T": t}
+                "N_rms": nrms, "T_over": a[:, _NOVER].copy(), "smoothness": smooth, "T": t, "NMax_late": late}
 
 
 def compute(log: np.ndarray, period: float, actions: np.ndarray | None = None,
