@@ -11,8 +11,10 @@ the integrator, the previous inverse solution) travels in ``state`` and is reset
 is true, so ``stable_baselines3.common.evaluation.evaluate_policy`` and our evaluator take them as they
 take a trained model. All arrays are batched: one call serves N envs.
 
-Gains are those of docs/model.md's prototype (Profile P) times the profile's force scale; one set for every
-experiment.
+Gains come from YAML (``gains.py``, ``configs/controllers/``): each scripted name of ``POLICIES`` is one
+implementation with one gains file, e.g. ``mode3`` (the project's improved baseline, with E6's friction/drag
+feed-forward) and ``mode3-paper`` (R_x on the measured error alone, the paper's structure, §5.8). Force-loop
+gains are Profile P values times the profile's force scale.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from ..envs.spaces import ObservationLayout, action_for_setpoints, apply_actions
 from ..params import UserInputError, force_scale
 from ..physics.forces import force_table
 from .estimator import WINDOW, SavitzkyGolay, magnetic_force_estimate
+from .gains import GAIN_TYPES, PRESETS, kind_of, load_gains, load_preset, with_overrides
 from .inverse import ForceMap, solve_window
 
 # columns of the controller state
@@ -46,8 +49,17 @@ class ScriptedPolicy:
     """Common loop: measurement -> smoothed differentiation -> setpoints -> rate limits -> action."""
 
     name = "scripted"
+    kind = "scripted"  # the GAIN_TYPES key of the implementation
 
-    def __init__(self, config: EnvConfig | dict | str | None = None):
+    def __init__(self, config: EnvConfig | dict | str | None = None, gains=None, *, name: str | None = None,
+                 **overrides):
+        """``gains``: a ``gains.Mode*Gains`` (None: the file of preset ``name``, default the class's own);
+        ``overrides``: single gains replaced (arrays allowed, e.g. one N* per env)."""
+        self.name = name or type(self).name
+        g = load_preset(name if name in PRESETS else self.kind) if gains is None else gains
+        if not isinstance(g, GAIN_TYPES[self.kind]):
+            raise UserInputError(f"{self.name}: gains of a {kind_of(g)} controller given to {type(self).__name__}")
+        self.gains = with_overrides(g, overrides, self.name)
         self.config = make_config(config)
         p = self.config.plant
         self.plant = p
@@ -112,11 +124,11 @@ class ScriptedPolicy:
 class Mode1(ScriptedPolicy):
     """Position only (paper mode 1): the magnet leads the reference by a PI correction of the error."""
 
-    name = "mode1"
+    name = kind = "mode1"
 
-    def __init__(self, config=None, k_p: float = 1.0, k_i: float = 0.5):
-        super().__init__(config)
-        self.k_p, self.k_i = k_p, k_i
+    def __init__(self, config=None, gains=None, *, name=None, **overrides):
+        super().__init__(config, gains, name=name, **overrides)
+        self.k_p, self.k_i = self.gains.k_p, self.gains.k_i
 
     def _setpoints(self, m, x_hat, v_hat, st):
         e = m["x_ref"] - x_hat
@@ -125,40 +137,41 @@ class Mode1(ScriptedPolicy):
 
 
 class _ForceLoop(ScriptedPolicy):
-    """Outer position loop R_x (E6) and inner force loop R_Fx (E7) shared by modes 2 and 3."""
+    """Outer position loop R_x (E6) and inner force loop R_Fx (E7) shared by modes 2 and 3. With
+    ``feedforward: false`` (the paper presets) F_x* is the PID of the measured error alone."""
 
-    def __init__(self, config=None, k_p: float = 4e-5, k_i: float = 1e-4, k_d: float = 2e-6,
-                 k_f: float | np.ndarray = 0.5, f_max: float = 6e-6, v0: float = 2e-3):
-        super().__init__(config)
-        s = self.fs
-        self.k_p, self.k_i, self.k_d = k_p * s, k_i * s, k_d * s
-        self.k_f = k_f
-        self.f_max = f_max * s
-        self.v0 = v0
+    def __init__(self, config=None, gains=None, *, name=None, **overrides):
+        super().__init__(config, gains, name=name, **overrides)
+        g, s = self.gains, self.fs
+        self.k_p, self.k_i, self.k_d = g.k_p * s, g.k_i * s, g.k_d * s
+        self.k_f = g.k_f
+        self.f_max = g.f_max * s
+        self.feedforward, self.v0 = g.feedforward, g.v0
         self.map = ForceMap(self.table, self.force_constant, self.weight)
 
     def _force_command(self, m, x_hat, v_hat, st):
-        p = self.plant
         f_hat = magnetic_force_estimate(self.table, self.force_constant, x_hat - m["x_m"], m["theta_m"])
-        n_hat = np.maximum(self.weight - f_hat[:, 1], 0.0)  # E5: vertical balance on the wall
         e = m["x_ref"] - x_hat
         st[:, _INT] = np.clip(st[:, _INT] + e * self.period, -self.f_max / self.k_i, self.f_max / self.k_i)
-        k_r = p.contact.rolling_k0 + p.contact.rolling_gamma * n_hat
-        f_ff = (np.tanh(m["x_ref_dot"] / self.v0) * k_r * n_hat / p.mo.radius
-                + p.fluid.wall_factor * p.fluid.drag_coefficient * m["x_ref_dot"])
-        f_star = np.clip(self.k_p * e + self.k_i * st[:, _INT] + self.k_d * (m["x_ref_dot"] - v_hat) + f_ff,
-                         -self.f_max, self.f_max)
+        f_star = self.k_p * e + self.k_i * st[:, _INT] + self.k_d * (m["x_ref_dot"] - v_hat)
+        if self.feedforward:
+            p = self.plant
+            n_hat = np.maximum(self.weight - f_hat[:, 1], 0.0)  # E5: vertical balance on the wall
+            k_r = p.contact.rolling_k0 + p.contact.rolling_gamma * n_hat
+            f_star = f_star + (np.tanh(m["x_ref_dot"] / self.v0) * k_r * n_hat / p.mo.radius
+                               + p.fluid.wall_factor * p.fluid.drag_coefficient * m["x_ref_dot"])
+        f_star = np.clip(f_star, -self.f_max, self.f_max)
         return f_star + self.k_f * (f_star - f_hat[:, 0])
 
 
 class Mode2(_ForceLoop):
     """Horizontal-force regulation at a fixed tilt (paper mode 2, "fixed-angle scaling")."""
 
-    name = "mode2"
+    name = kind = "mode2"
 
-    def __init__(self, config=None, n_target: float = 1.9e-6, **gains):
-        super().__init__(config, **gains)
-        self.theta_2 = self.map.fixed_tilt_for_load(n_target * self.fs)
+    def __init__(self, config=None, gains=None, *, name=None, **overrides):
+        super().__init__(config, gains, name=name, **overrides)
+        self.theta_2 = self.map.fixed_tilt_for_load(self.gains.n_target * self.fs)
         dx, fx, _ = self.map.usable_branch(self.theta_2)
         self._branch_dx, self._branch_fx = dx[::-1], fx[::-1]  # F_x increasing for np.interp
         self.initial_theta = self.theta_2
@@ -172,14 +185,14 @@ class Mode2(_ForceLoop):
 class Mode3(_ForceLoop):
     """Force plus tilt optimisation with the normal load as a constraint (paper mode 3)."""
 
-    name = "mode3"
+    name = kind = "mode3"
 
-    def __init__(self, config=None, n_star: float | np.ndarray = 0.8e-6, n_max: float = 3e-6,
-                 w_n: float = 5.0, w_theta: float = 0.02, w_x: float = 0.02, **gains):
-        super().__init__(config, **gains)
-        s = self.fs
-        self.n_star = np.asarray(n_star, dtype=float) * s
-        self.n_max = n_max * s
+    def __init__(self, config=None, gains=None, *, name=None, **overrides):
+        super().__init__(config, gains, name=name, **overrides)
+        g, s = self.gains, self.fs
+        w_n, w_theta, w_x = g.w_n, g.w_theta, g.w_x
+        self.n_star = np.asarray(g.n_star, dtype=float) * s
+        self.n_max = g.n_max * s
         # (F_s, N_s, dtheta_s, dx_s, w_N, w_theta, w_x), docs/model.md §5.4
         self.w = np.array([1e-7 * s, 1e-7 * s, math.radians(5.0), 1e-3, w_n, w_theta, w_x])
         th0, dx0 = self.map.lowest_load_pose(0.0, float(np.min(self.n_star)), w_n, self.w[0], self.w[1])
@@ -204,16 +217,25 @@ class Mode3(_ForceLoop):
         return np.column_stack([x_hat - dx, th])
 
 
-POLICIES = {"mode1": Mode1, "mode2": Mode2, "mode3": Mode3}
+IMPLEMENTATIONS = {"mode1": Mode1, "mode2": Mode2, "mode3": Mode3}
+# the registry of scripted controller names (name -> gains file in configs/controllers/); every place that
+# takes a scripted name resolves it here
+POLICIES = PRESETS
 
 
 def make_policy(name: str, config=None, **kwargs) -> ScriptedPolicy:
-    try:
-        cls = POLICIES[name]
-    except KeyError:
+    """The scripted controller ``name`` of ``POLICIES`` with its gains file; ``kwargs`` override single gains."""
+    if name not in POLICIES:
         raise UserInputError(f"unknown policy {name!r}: scripted policies are {sorted(POLICIES)}, or pass the "
-                         "path of a Stable-Baselines3 .zip") from None
-    return cls(config, **kwargs)
+                         "path of a Stable-Baselines3 .zip")
+    gains = load_preset(name)
+    return IMPLEMENTATIONS[kind_of(gains)](config, gains, name=name, **kwargs)
+
+
+def policy_from_file(path, config=None, **kwargs) -> ScriptedPolicy:
+    """A scripted controller from any gains YAML (``controller:`` names the implementation)."""
+    gains = load_gains(path)
+    return IMPLEMENTATIONS[kind_of(gains)](config, gains, name=str(path), **kwargs)
 
 
 class RandomPolicy:
