@@ -461,3 +461,34 @@ def test_jacobian_and_force_against_quadrature_of_the_face_charges():
         assert np.linalg.norm(h - ha) < 1e-11 * np.linalg.norm(h)
         assert np.linalg.norm(J - Ja) < 1e-11 * np.linalg.norm(J)
         assert np.linalg.norm(J @ h - Ja @ ha) < 1e-11 * np.linalg.norm(J @ h)
+
+
+def test_table_at_the_edges_of_its_grid(small_table):
+    """Lookups exactly on and a rounding error inside the edges of every grid axis (u = -R, v = 0, R - eps,
+    theta = 0, +-pi/2, wrapped) equal the exact force to the table's error: a clamp or an index off by
+    one would read a neighbouring row (or beyond the array) and miss by O(1)."""
+    import stress_lumen_kernels
+
+    tab = small_table
+    e = stress_lumen_kernels._edges(tab.half_range)
+    G = tab.lookup(e[:, 0], e[:, 1], e[:, 2])
+    exact = lumen_force(np.stack([e[:, 0], e[:, 1], np.full(len(e), Z_MO)], axis=1),
+                        np.stack([np.zeros(len(e)), np.zeros(len(e)), np.zeros(len(e)), e[:, 2]], axis=1), P)
+    # the coarse table (1 mm, 3 deg) interpolates to 6.2e-3 of full scale at random points; here 1.4e-3
+    assert np.abs(G * P.force_constant - exact).max() < 1e-2 * FULL_SCALE
+
+
+@pytest.mark.slow
+def test_lumen_kernels_stay_in_bounds_under_numba_boundscheck(tmp_path):
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).with_name("stress_lumen_kernels.py")
+    env = dict(os.environ, NUMBA_BOUNDSCHECK="1", NUMBA_CACHE_DIR=str(tmp_path / "numba"),
+               MAGNAV_CACHE_DIR=str(tmp_path / "tables"))
+    res = subprocess.run([sys.executable, str(script), "--points", "50000"], env=env, capture_output=True,
+                         text=True, timeout=900)
+    assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-4000:]
+    assert "total" in res.stdout
