@@ -12,7 +12,7 @@ pytest.importorskip("stable_baselines3")
 from magnav_agents.factory import load_agent, make_vec_env  # noqa: E402
 from magnav_agents.train import load_hyperparams, train  # noqa: E402
 from magnav_gym.config import ConfigError  # noqa: E402
-from tiny_configs import PPO_YAML, SAC_YAML  # noqa: E402
+from tiny_configs import PPO_YAML, SAC_YAML, replaced  # noqa: E402
 
 SHORT = {"scenario.horizon": 1.0}
 
@@ -25,6 +25,7 @@ def confs(tmp_path):
     return tmp_path
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("algo", ["ppo", "sac", "tqc"])
 def test_short_training_save_load_predict(algo, confs, tmp_path):
     out = train(algo, config=confs / f"{algo}.yaml", out=tmp_path / algo, env_overrides=SHORT,
@@ -61,15 +62,15 @@ def test_resume_continues_from_last_checkpoint(confs, tmp_path):
 
 def test_training_errors(confs, tmp_path):
     bad = tmp_path / "bad.yaml"
-    bad.write_text(PPO_YAML.replace("n_epochs", "n_epoch"))
+    bad.write_text(replaced(PPO_YAML, "n_epochs", "n_epoch"))
     with pytest.raises(ConfigError, match="n_epoch"):
         load_hyperparams("ppo", bad)
-    bad.write_text(SAC_YAML.replace("policy: MlpPolicy", "policy: LayerNormPolicy"))
+    bad.write_text(replaced(SAC_YAML, "policy: MlpPolicy", "policy: LayerNormPolicy"))
     with pytest.raises(ConfigError, match="unknown policy 'LayerNormPolicy'.*LayerNormSACPolicy"):
         load_hyperparams("sac", bad)
     with pytest.raises(ValueError, match="unknown algorithm"):
         load_hyperparams("dqn")
-    bad.write_text(SAC_YAML.replace("  batch_size: 32\n", "  batch_size: 32\n  top_quantiles_to_drop: 2\n"))
+    bad.write_text(replaced(SAC_YAML, "  batch_size: 32\n", "  batch_size: 32\n  top_quantiles_to_drop: 2\n"))
     with pytest.raises(ConfigError, match="top_quantiles_to_drop.*TQC.*top_quantiles_to_drop_per_net"):
         load_hyperparams("tqc", bad)
     with pytest.raises(FileNotFoundError, match="does not exist"):
@@ -90,14 +91,15 @@ def test_shipped_hyperparameter_files_are_valid():
         assert hp["policy"] == "MlpPolicy" and hp["n_timesteps"] > 0
 
 
+@pytest.mark.slow
 def test_rl_zoo3_train_enjoy_optimize_and_evaluate(tmp_path):
     """rl_zoo3 reads configs/agents-style files with env_kwargs (the recipe's env), trains, enjoys, runs a
     two-trial --optimize that writes its report, and `magnav evaluate` takes the zoo run in its own env,
     refusing the pickled statistics until they are converted."""
     pytest.importorskip("rl_zoo3")
     conf = tmp_path / "ppo.yaml"
-    conf.write_text(PPO_YAML.replace("MagNav-v0:\n", "MagNav-v0:\n  env_kwargs:\n    config: "
-                                     "configs/env/train_general.yaml\n"))
+    conf.write_text(replaced(PPO_YAML, "MagNav-v0:\n", "MagNav-v0:\n  env_kwargs:\n    config: "
+                                "configs/env/train_general.yaml\n"))
     zoo = [sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", "MagNav-v0", "--gym-packages",
            "magnav_gym", "--conf-file", str(conf), "-n", "256", "--seed", "0"]
     res = subprocess.run(zoo + ["-f", str(tmp_path / "logs")], capture_output=True, text=True, timeout=600,
@@ -120,9 +122,19 @@ def test_rl_zoo3_train_enjoy_optimize_and_evaluate(tmp_path):
 
     with pytest.raises(UnsafeFileError, match="pickle"):
         evaluate(str(run / "MagNav-v0.zip"), episodes=2, progress=False, quiet=True)
-    convert_pickle(run / "MagNav-v0" / "vecnormalize.pkl")  # the user trusts their own run
+    import pickle
+
+    pkl = run / "MagNav-v0" / "vecnormalize.pkl"
+    stats = json.loads(convert_pickle(pkl).read_text())  # the user trusts their own run
+    with open(pkl, "rb") as fh:
+        vn = pickle.load(fh)  # noqa: S301 - the test's own file
+    np.testing.assert_array_equal(stats["mean"], vn.obs_rms.mean)  # the zoo's statistics, carried over whole
+    np.testing.assert_array_equal(stats["var"], vn.obs_rms.var)
+    assert stats["clip_obs"] == vn.clip_obs and np.ptp(stats["mean"]) > 0  # learned, not the defaults
     r = evaluate(str(run / "MagNav-v0.zip"), episodes=2, progress=False, quiet=True)
-    assert r["summary"]["Er"]["n"] == 2
+    again = evaluate(str(run / "MagNav-v0.zip"), episodes=2, progress=False, quiet=True)
+    er = r["summary"]["Er"]
+    assert er["n"] == 2 and 0 < er["mean"] < 0.1 and er == again["summary"]["Er"]  # metres, deterministic
 
 
 @pytest.mark.parametrize("name", ["ppo", "sac"])
@@ -135,6 +147,7 @@ def test_shipped_policy_evaluates_by_name(name, tmp_path):
     assert res["summary"]["NMax"]["n"] == 2 and res["terminated"] == 0
 
 
+@pytest.mark.slow
 def test_compare_writes_tables_and_boxplots(tmp_path):
     from magnav_gym.experiments.compare import compare
 

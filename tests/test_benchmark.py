@@ -107,6 +107,7 @@ def test_run_controller_is_batch_independent():
 
 
 @pytest.mark.filterwarnings("ignore::UserWarning")
+@pytest.mark.slow
 def test_benchmark_end_to_end_with_a_two_seed_recipe(tmp_path):
     pytest.importorskip("stable_baselines3")
     from magnav_agents.train import train_seeds
@@ -134,6 +135,7 @@ def test_benchmark_end_to_end_with_a_two_seed_recipe(tmp_path):
         benchmark({"tiny": str(rec / "seed*")}, tasks=["transit"], trials=2, out=out, progress=False, quiet=True)
 
 
+@pytest.mark.slow
 def test_benchmark_seed_moves_every_trial_and_is_recorded(tmp_path, capsys):
     """--seed: another root for the trial seeds (a validation set for tuning), recorded in the report; a
     negative or non-integer seed is refused before anything is written."""

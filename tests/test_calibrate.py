@@ -8,17 +8,7 @@ import pytest
 
 from magnav_gym.experiments import calibrate as C
 from magnav_gym.params import UserInputError
-
-
-@pytest.fixture(scope="module")
-def example(tmp_path_factory):
-    """A fresh synthetic bench log (as shipped, regenerated here) and the fit of the shipped spec to it."""
-    d = tmp_path_factory.mktemp("cal")
-    log = C.make_example_log(d / "example_log.csv")
-    spec = d / "spec.yaml"
-    spec.write_text(C.example_spec().read_text().replace("log: example_log.csv", f"log: {log}"))
-    out = C.calibrate(spec, out=d / "fit", quiet=True, progress=False)
-    return log, out
+from tiny_configs import replaced
 
 
 def test_the_replay_of_the_true_parameters_reproduces_the_log_exactly():
@@ -32,8 +22,9 @@ def test_the_replay_of_the_true_parameters_reproduces_the_log_exactly():
     assert 0.8 < np.mean(r[0, :log.frames] ** 2) < 1.2  # the camera: only its noise (sigma 5e-5 m) is left
 
 
-def test_hidden_parameters_are_recovered_and_the_blind_one_is_reported(example):
-    log, out = example
+@pytest.mark.slow
+def test_hidden_parameters_are_recovered_and_the_blind_one_is_reported(fitted_example):
+    log, out = fitted_example
     rep = json.loads((out / "calibration.json").read_text())
     p = rep["parameters"]
     hidden = C.EXAMPLE_HIDDEN
@@ -55,6 +46,7 @@ def test_hidden_parameters_are_recovered_and_the_blind_one_is_reported(example):
         assert (out / f).stat().st_size > 100
 
 
+@pytest.mark.slow
 def test_a_secondary_basin_of_the_coupling_does_not_capture_the_fit(tmp_path):
     """Episode seed 0's log: the drive's response makes chi2 multimodal in the coupling and DE ends in the
     basin near 1.36 (with one polish from DE's best the fit stayed there, 60 % off). With two polish starts
@@ -63,7 +55,7 @@ def test_a_secondary_basin_of_the_coupling_does_not_capture_the_fit(tmp_path):
     encoder start's DE ran over the one parameter the encoders respond to."""
     log = C.make_example_log(tmp_path / "log0.csv", seed=0)
     spec = tmp_path / "spec.yaml"
-    spec.write_text(C.example_spec().read_text().replace("log: example_log.csv", f"log: {log}") + "polish_starts: 2\n")
+    spec.write_text(replaced(C.example_spec().read_text(), "log: example_log.csv", f"log: {log}") + "polish_starts: 2\n")
     rep = json.loads((C.calibrate(spec, out=tmp_path / "fit", quiet=True, progress=False)
                       / "calibration.json").read_text())
     assert rep["optimiser"]["de_chi2"] > rep["chi2"] + 10.0  # DE alone was in the wrong basin
@@ -73,18 +65,11 @@ def test_a_secondary_basin_of_the_coupling_does_not_capture_the_fit(tmp_path):
     assert list(enc) == ["drive.coupling"] and enc["drive.coupling"] == pytest.approx(0.85, rel=0.01)
 
 
+@pytest.mark.slow
 def test_the_bootstrap_refits_synthetic_logs_reproducibly(tmp_path):
     """Each replicate is the fit's replay plus fresh noise, refitted; replicate b's noise is fixed by the seed.
     (The first 5 s of the example log and a small search keep it quick; the method is the same.)"""
-    import dataclasses
-
-    full = C.read_log(C.example_spec().parent / "example_log.csv")
-    short = C.RunLog(*(a[:150] for a in dataclasses.astuple(full)[:5]), full.x_ref[:150])
-    log = C.write_log(tmp_path / "short.csv", short)
-    spec = tmp_path / "spec.yaml"
-    spec.write_text(C.example_spec().read_text().replace("log: example_log.csv", f"log: {log}")
-                    .replace("popsize: 10", "popsize: 4").replace("maxiter: 30", "maxiter: 3")
-                    + "polish_starts: 2\nbootstrap: 2\n")
+    spec = _tiny_spec(tmp_path, extra="polish_starts: 2\nbootstrap: 2\n")
     out = C.calibrate(spec, out=tmp_path / "fit", quiet=True, progress=False)
     rep = json.loads((out / "calibration.json").read_text())
     assert rep["bootstrap"]["replicates"] == 2 and rep["latency"]["bootstrap_same"] == 1.0
@@ -100,10 +85,11 @@ def test_the_bootstrap_refits_synthetic_logs_reproducibly(tmp_path):
     assert again == C._bootstrap_unit(unit) and again != C._bootstrap_unit(unit | {"replicate": 0})
 
 
-def test_the_calibrated_config_is_an_env_config(example):
+@pytest.mark.slow
+def test_the_calibrated_config_is_an_env_config(fitted_example):
     import gymnasium as gym
 
-    _, out = example
+    _, out = fitted_example
     env = gym.make("MagNav-v0", config=str(out / "calibrated.yaml"))
     env.reset(seed=0)
     plant = env.unwrapped.config.plant
@@ -137,7 +123,7 @@ def test_bad_specs_are_refused_with_the_reason(tmp_path, text, match):
 
 def test_bad_logs_are_refused_with_the_reason(tmp_path):
     good = (C.example_spec().parent / "example_log.csv").read_text().splitlines()
-    cases = {"missing": [good[1].replace("theta_cmd", "theta")] + good[2:5],
+    cases = {"missing": [replaced(good[1], "theta_cmd", "theta")] + good[2:5],
              "nonfinite": good[1:3] + [good[3].replace(good[3].split(",")[1], "nan", 1)],
              "time": good[1:3] + [good[2]]}
     for name, lines in cases.items():
@@ -151,14 +137,39 @@ def test_bad_logs_are_refused_with_the_reason(tmp_path):
     assert math.isfinite(C.read_log(C.example_spec().parent / "example_log.csv").t[-1])
 
 
-def test_cli_runs_the_shipped_example(tmp_path, capsys):
+def _tiny_spec(tmp_path, frames=150, extra=""):
+    """The shipped example spec on the first ``frames`` frames of its log with a small search (the same method,
+    seconds instead of a full fit)."""
+    import dataclasses
+
+    full = C.read_log(C.example_spec().parent / "example_log.csv")
+    short = C.RunLog(*(a[:frames] for a in dataclasses.astuple(full)[:5]), full.x_ref[:frames])
+    log = C.write_log(tmp_path / "short.csv", short)
+    text = replaced(C.example_spec().read_text(), "log: example_log.csv", f"log: {log}")
+    spec = tmp_path / "spec.yaml"
+    spec.write_text(replaced(replaced(text, "popsize: 10", "popsize: 4"), "maxiter: 30", "maxiter: 3") + extra)
+    return spec
+
+
+def test_cli_finds_the_shipped_example_and_asks_for_a_spec(capsys):
     from magnav_gym.cli import main
 
-    assert main(["calibrate", "calibration/example.yaml", "--out", str(tmp_path / "c")]) == 0
-    assert "sensor.latency_frames | 2" in capsys.readouterr().out
+    assert C.find_spec("calibration/example.yaml") == C.example_spec()  # shipped files are found from any folder
     assert main(["calibrate"]) == 2 and "example.yaml" in capsys.readouterr().err
 
 
+@pytest.mark.slow
+def test_cli_fits_a_tiny_spec_and_prints_the_table(tmp_path, capsys):
+    from magnav_gym.cli import main
+
+    spec = _tiny_spec(tmp_path, extra="polish_starts: 1\n")
+    assert main(["calibrate", str(spec), "--out", str(tmp_path / "c")]) == 0
+    assert "sensor.latency_frames | 2" in capsys.readouterr().out
+    rep = json.loads((tmp_path / "c" / "calibration.json").read_text())
+    assert rep["latency"]["value"] == 2 and (tmp_path / "c" / "calibrated.yaml").is_file()
+
+
+@pytest.mark.slow
 def test_target_metrics_fit_recovers_a_hidden_latency(tmp_path):
     """Targets made by this simulator with a hidden 2-frame latency: the metrics fit finds 2 and matches them."""
     import yaml

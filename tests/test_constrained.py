@@ -34,6 +34,7 @@ def test_episode_cost_is_the_sum_of_info_cost_until_the_episode_ends():
         assert r.cost[i] == pytest.approx(total, rel=1e-9) and total > 10  # mode 1 exceeds 1 uN throughout
 
 
+@pytest.mark.slow
 def test_constrained_end_to_end_with_a_two_seed_lagrangian_recipe(tmp_path):
     pytest.importorskip("stable_baselines3")
     from magnav_agents.train import train_seeds

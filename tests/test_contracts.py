@@ -24,6 +24,7 @@ from magnav_gym.registration import TASKS
 ROOT = Path(__file__).resolve().parent.parent
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("start_method", [None, "spawn"])
 def test_plain_id_works_in_sb3_subprocess_workers(start_method):
     pytest.importorskip("stable_baselines3")
@@ -203,6 +204,7 @@ def test_registered_tasks_have_horizon_consistent_limits_and_metrics_at_their_en
     assert n == 609 and info["metrics"]["T"] == pytest.approx(20.3)
 
 
+@pytest.mark.slow
 def test_non_editable_install_finds_its_configs_and_registers_from_any_folder(tmp_path):
     """pip install (no editable mode) into a folder, then use it from an unrelated cwd, without the source
     tree on the path: the shipped configs, the agent hyperparameters and the env ids are found."""

@@ -120,9 +120,23 @@ def test_sb3_evaluate_policy_accepts_scripted_policy():
 
     from magnav_gym.envs.magnav_env import MagNavEnv
 
-    env = Monitor(MagNavEnv(overrides={"scenario.horizon": 1.0}))
-    mean, std = evaluate_policy(Mode1(), env, n_eval_episodes=2, deterministic=True)
-    assert np.isfinite(mean) and mean < 0
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    over = {"scenario.horizon": 1.0}
+    venv = DummyVecEnv([lambda: Monitor(MagNavEnv(overrides=over))])
+    venv.seed(3)
+    returns, _ = evaluate_policy(Mode1(), venv, n_eval_episodes=2, deterministic=True, return_episode_rewards=True)
+    # the same two episodes by hand: seed 3, then the env's own continuation of its stream
+    env, pol, want = MagNavEnv(overrides=over), Mode1(), []
+    for seed in (3, None):
+        obs, _ = env.reset(seed=seed)
+        state, total, done = None, 0.0, False
+        while not done:
+            action, state = pol.predict(obs[None], state)
+            obs, r, term, trunc, _ = env.step(action[0])
+            total, done = total + r, term or trunc
+        want.append(total)
+    np.testing.assert_allclose(returns, want, rtol=1e-6)  # Monitor sums float32-cast rewards
 
 
 def test_unknown_policy_and_missing_file():

@@ -154,8 +154,10 @@ def test_fixed_perturbation_replays_trial():
     env = MagNavEnv()
     _, info = env.reset(seed=42)
     pert = info["perturbation"]
-    assert set(pert) == {"fluid.drag_coefficient", "contact.dynamic_friction", "drive.coupling",
-                         "contact.rolling_k0"}
+    drawn = env.unwrapped.config.randomization.perturbations
+    assert len(drawn) == 4 and set(pert) == {d.param for d in drawn}  # Table 1's four perturbed parameters
+    _, other = MagNavEnv().reset(seed=43)
+    assert all(pert[k] != other["perturbation"][k] for k in pert)  # drawn per episode seed, not fixed
     traj1 = [env.step(np.array([0.2, 0.1]))[0] for _ in range(20)]
     env2 = MagNavEnv(overrides={"randomization.enabled": False})
     _, info2 = env2.reset(seed=42, options={"perturbation": pert})
@@ -221,12 +223,23 @@ def test_profile_r_runs():
     assert info["normal_force"] > 1e-4 and np.isfinite(r)
 
 
-def test_render_rgb_array():
+def test_render_rgb_array_draws_the_envs_own_state():
+    """The frame is the renderer's drawing of the env's current state: it follows the magnet as it moves."""
+    from magnav_gym.envs import render
+
     env = gym.make("MagNav-v0", render_mode="rgb_array")
     env.reset(seed=0)
     env.step(np.zeros(2, np.float32))
-    frame = env.render()
-    assert frame.ndim == 3 and frame.shape[2] == 3 and frame.dtype == np.uint8
+    first = env.render()
+    assert first.shape == (360, 640, 3) and first.dtype == np.uint8
+    magnet = np.all(first == np.asarray(render.NORTH_COLOR, np.uint8), axis=-1)
+    assert magnet.sum() > 50  # the magnet is drawn
+    col0 = np.nonzero(magnet)[1].mean()
+    for _ in range(15):  # the magnet's x setpoint at +0.5 of its travel: it moves right on the screen
+        env.step(np.array([0.5, 0.0], np.float32))
+    second = env.render()
+    col1 = np.nonzero(np.all(second == np.asarray(render.NORTH_COLOR, np.uint8), axis=-1))[1].mean()
+    assert col1 > col0 + 5 and not np.array_equal(first, second)
 
 
 def test_record_video_wrapper_writes_a_file(tmp_path):

@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from magnav_gym.envs.core import NOISE_BLOCK, episode_streams
 from magnav_gym.envs.magnav_env import MagNavEnv
@@ -80,6 +81,7 @@ def test_vector_env_noise_is_each_envs_stream_with_autoreset_and_options():
             np.testing.assert_allclose(seen[i], want, rtol=0, atol=1e-6, err_msg=f"N={n}, env {i}")
 
 
+@pytest.mark.slow
 def test_kernels_stay_in_bounds_under_numba_boundscheck(tmp_path):
     script = Path(__file__).with_name("stress_kernels.py")
     env = dict(os.environ, NUMBA_BOUNDSCHECK="1", NUMBA_CACHE_DIR=str(tmp_path / "numba-cache"))

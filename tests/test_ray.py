@@ -87,6 +87,7 @@ def _collect(backend, units):
     return {k: np.concatenate([got[j][k] for j in sorted(got)]) for k in ("Er", "ErMax", "In", "NMax", "seeds")}
 
 
+@pytest.mark.slow
 def test_campaign_and_sweep_equal_the_local_backend(cluster):
     local = _collect(LocalBackend(), _campaign_units())
     on_ray = _collect(cluster, _campaign_units())
@@ -106,6 +107,7 @@ def test_campaign_and_sweep_equal_the_local_backend(cluster):
         np.testing.assert_array_equal(a[k], b[k])
 
 
+@pytest.mark.slow
 def test_a_killed_worker_is_retried_and_nothing_is_lost_or_doubled(cluster):
     units = _campaign_units(n=16, size=2)
     local = _collect(LocalBackend(), units)
@@ -138,6 +140,7 @@ def test_a_killed_worker_is_retried_and_nothing_is_lost_or_doubled(cluster):
         np.testing.assert_array_equal(local[k], np.concatenate([got[j][k] for j in sorted(got)]))
 
 
+@pytest.mark.slow
 def test_reproduce_on_ray_writes_the_same_tables(cluster, tmp_path, monkeypatch):
     from magnav_gym.experiments import reproduce as R
 
@@ -152,6 +155,7 @@ def test_reproduce_on_ray_writes_the_same_tables(cluster, tmp_path, monkeypatch)
     assert (a / "report.md").read_text().split("## Checks")[1] == (b / "report.md").read_text().split("## Checks")[1]
 
 
+@pytest.mark.slow
 def test_training_seeds_and_tune_on_ray(cluster, tmp_path):
     pytest.importorskip("stable_baselines3")
     pytest.importorskip("optuna")

@@ -15,12 +15,16 @@ def test_pareto_front_by_hand():
     assert pareto_front(er, nmax).tolist() == [0, 1, 2]
 
 
-def test_quick_reproduce_interrupted_then_resumed(tmp_path):
+@pytest.mark.slow
+def test_quick_reproduce_interrupted_then_resumed(tmp_path, monkeypatch):
     """Interrupted after two chunks; then one chunk truncated (a kill during a copy) and the other replaced by
     another stage's file: resume recomputes both (with a warning), keeps what is valid, and the results are
     those of the seeds, not of the damaged files."""
     import numpy as np
 
+    from magnav_gym.experiments import reproduce as R
+
+    monkeypatch.setattr(R, "_learned_stage", lambda *a, **k: "")  # the learned stage is the benchmark's test
     out = tmp_path / "rq"
     with pytest.raises(KeyboardInterrupt):
         reproduce(str(out), quick=True, trials=4, progress=False, quiet=True, _stop_after_chunks=2)

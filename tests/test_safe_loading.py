@@ -10,7 +10,7 @@ import zipfile
 
 import numpy as np
 import pytest
-from tiny_configs import PPO_YAML, SAC_YAML
+from tiny_configs import PPO_YAML, SAC_YAML, replaced
 
 pytest.importorskip("stable_baselines3")
 
@@ -29,12 +29,9 @@ class _Payload:
         return (open, (self.marker, "w"))
 
 
-@pytest.fixture(scope="module")
-def trained(tmp_path_factory):
-    d = tmp_path_factory.mktemp("safe")
-    (d / "ppo.yaml").write_text(PPO_YAML)
-    return train("ppo", config=d / "ppo.yaml", out=d / "run", env_overrides={"scenario.horizon": 1.0},
-                 eval_every=0, checkpoint_every=10**9, progress=False, quiet=True)
+@pytest.fixture()
+def trained(tiny_ppo_run):
+    return tiny_ppo_run  # read only: tests that alter a file copy the run first (_copy_run)
 
 
 def _rewrite_zip(src, dst, **replace):
@@ -62,7 +59,7 @@ def test_safe_load_matches_the_sb3_load(trained):
 def test_safe_load_of_a_gsde_policy_matches_the_sb3_load(algo, yaml_text, tmp_path):
     """gSDE (``use_sde: true``): the safe loader rebuilds the state-dependent actor; deterministic
     actions equal SB3's, and stochastic ones can be drawn (the noise matrix is sampled, not saved)."""
-    (tmp_path / "hp.yaml").write_text(yaml_text.replace("  batch_size: 32\n", "  batch_size: 32\n  use_sde: true\n"))
+    (tmp_path / "hp.yaml").write_text(replaced(yaml_text, "  batch_size: 32\n", "  batch_size: 32\n  use_sde: true\n"))
     run = train(algo, config=tmp_path / "hp.yaml", out=tmp_path / "run", env_overrides={"scenario.horizon": 1.0},
                 eval_every=0, checkpoint_every=10**9, progress=False, quiet=True)
     safe = load_agent(run / "model.zip")
@@ -78,7 +75,7 @@ def test_safe_load_of_a_layernorm_critic_sac_matches_the_sb3_load(tmp_path):
     with their LayerNorms included, and its actions and Q-values equal those of SB3's own load."""
     import torch
 
-    (tmp_path / "sac.yaml").write_text(SAC_YAML.replace("policy: MlpPolicy", "policy: LayerNormSACPolicy"))
+    (tmp_path / "sac.yaml").write_text(replaced(SAC_YAML, "policy: MlpPolicy", "policy: LayerNormSACPolicy"))
     run = train("sac", config=tmp_path / "sac.yaml", out=tmp_path / "run", env_overrides={"scenario.horizon": 1.0},
                 eval_every=0, checkpoint_every=10**9, progress=False, quiet=True)
     safe, full = load_agent(run / "model.zip"), load_agent(run / "model.zip", allow_pickle=True)
@@ -97,7 +94,7 @@ def test_safe_load_of_a_tqc_policy_matches_the_sb3_load(tmp_path):
     here) from the zip's JSON; actions and every critic's quantiles equal those of sb3-contrib's own load."""
     import torch
 
-    (tmp_path / "tqc.yaml").write_text(SAC_YAML.replace("    net_arch: [16, 16]\n",
+    (tmp_path / "tqc.yaml").write_text(replaced(SAC_YAML, "    net_arch: [16, 16]\n",
                                                         "    net_arch: [16, 16]\n    n_quantiles: 7\n    n_critics: 3\n"))
     run = train("tqc", config=tmp_path / "tqc.yaml", out=tmp_path / "run", env_overrides={"scenario.horizon": 1.0},
                 eval_every=0, checkpoint_every=10**9, progress=False, quiet=True)

@@ -8,7 +8,7 @@ import json
 import zipfile
 
 import pytest
-from tiny_configs import PPO_YAML
+from tiny_configs import PPO_YAML, replaced
 
 pytest.importorskip("stable_baselines3")
 
@@ -95,7 +95,7 @@ def test_resume_refuses_another_env_config_or_hyperparameters(conf, tmp_path):
         T.train("ppo", config=conf, out=out, timesteps=256, env_overrides={"scenario.horizon": 2.0},
                 checkpoint_every=128, eval_every=0, progress=False, quiet=True, resume=True)
     other = tmp_path / "other.yaml"
-    other.write_text(PPO_YAML.replace("n_epochs: 1", "n_epochs: 2"))
+    other.write_text(replaced(PPO_YAML, "n_epochs: 1", "n_epochs: 2"))
     with pytest.raises(ConfigError, match="hyperparameters differs"):
         T.train("ppo", config=other, out=out, timesteps=256, env_overrides=SHORT, checkpoint_every=128,
                 eval_every=0, progress=False, quiet=True, resume=True)

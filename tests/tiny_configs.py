@@ -22,3 +22,12 @@ SAC_YAML = """MagNav-v0:
   policy_kwargs:
     net_arch: [16, 16]
 """
+
+
+def replaced(text: str, old: str, new: str, count: int = 1) -> str:
+    """``text.replace(old, new)`` that fails when ``old`` is not in ``text`` exactly ``count`` times, so a test's
+    edit of a shipped file cannot silently do nothing once that file's wording changes."""
+    found = text.count(old)
+    if found != count:
+        raise AssertionError(f"test edit: expected {count} occurrence(s) of {old!r}, found {found}")
+    return text.replace(old, new)
