@@ -17,13 +17,18 @@ import sys
 
 
 class _Loader(importlib.abc.Loader):
-    def __init__(self, inner):
+    def __init__(self, inner, finder):
         self._inner = inner
+        self._finder = finder
 
     def create_module(self, spec):
         return self._inner.create_module(spec)
 
     def exec_module(self, module):
+        try:
+            sys.meta_path.remove(self._finder)  # gymnasium is being imported: the hook's work ends here
+        except ValueError:
+            pass
         self._inner.exec_module(module)
         try:
             from magnav_gym.registration import register_envs
@@ -37,16 +42,23 @@ class _Loader(importlib.abc.Loader):
 
 
 class _Finder(importlib.abc.MetaPathFinder):
+    """Wraps gymnasium's loader. It stays on ``sys.meta_path`` until gymnasium is actually executed: a mere
+    ``importlib.util.find_spec("gymnasium")`` probe (torchrl makes one at import) returns a wrapped spec that is
+    never executed, and the import that follows must still find the hook."""
+
+    def __init__(self):
+        self._busy = False
+
     def find_spec(self, fullname, path=None, target=None):
-        if fullname != "gymnasium":
+        if fullname != "gymnasium" or self._busy:
             return None
+        self._busy = True  # the lookup below asks every finder again, this one included
         try:
-            sys.meta_path.remove(self)  # one shot
-        except ValueError:
-            pass
-        spec = importlib.util.find_spec(fullname)
-        if spec is not None and spec.loader is not None:
-            spec.loader = _Loader(spec.loader)
+            spec = importlib.util.find_spec(fullname)
+        finally:
+            self._busy = False
+        if spec is not None and spec.loader is not None and not isinstance(spec.loader, _Loader):
+            spec.loader = _Loader(spec.loader, self)
         return spec
 
 

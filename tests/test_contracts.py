@@ -235,3 +235,21 @@ print('ok')
     res = subprocess.run([sys.executable, "-S", "-c", code], capture_output=True, text=True, timeout=300,
                          cwd=tmp_path, env=env)
     assert res.returncode == 0 and "ok" in res.stdout, res.stdout[-2000:] + res.stderr[-3000:]
+
+
+@pytest.mark.slow
+def test_the_autoregistration_hook_survives_a_find_spec_probe(tmp_path):
+    """torchrl probes ``importlib.util.find_spec("gymnasium")`` at import; the hook used to remove itself on that
+    probe, so the import that followed registered nothing (NameNotFound for every MagNav id in torchrl's GymEnv
+    and ParallelEnv workers). A fresh interpreter, from a folder outside the checkout, probes twice, then imports."""
+    code = ("import importlib.util\n"
+            "importlib.util.find_spec('gymnasium'); importlib.util.find_spec('gymnasium')\n"
+            "import gymnasium as gym\n"
+            "assert 'MagNav-v0' in gym.registry and 'MagNav-Bench-v0' in gym.registry\n"
+            "import sys, _magnav_gym_hook\n"
+            "assert not any(isinstance(f, _magnav_gym_hook._Finder) for f in sys.meta_path)  # one shot\n"
+            "print('ok')\n")
+    env = {k: v for k, v in os.environ.items() if k != "MAGNAV_GYM_NO_AUTOREGISTER"}
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=tmp_path,
+                         env=env)
+    assert res.returncode == 0 and "ok" in res.stdout, res.stdout[-2000:] + res.stderr[-3000:]
