@@ -157,6 +157,7 @@ def main(argv: list[str] | None = None) -> int:
     c.add_argument("--trials", type=int, default=500, help="trials per setting")
     c.add_argument("--seed", type=int, default=7, help="Monte Carlo seed of the trial seeds")
     c.add_argument("--out", default=None, help="output folder (default results/benchmark-<time>)")
+    c.add_argument("--overwrite", action="store_true", help="write into a non-empty --out (replacing its files)")
     b = sub.add_parser("benchmark", help="every controller on the evaluation suite (configs/benchmark.yaml)")
     b.add_argument("--quick", action="store_true", help="50 trials per task and a coarse mode-3 sweep")
     b.add_argument("--trials", type=int, default=None, help="trials per task (default: the suite's, 500)")
@@ -171,6 +172,7 @@ def main(argv: list[str] | None = None) -> int:
                    help="root of the trial seeds (default: the suite's, 7). Tune a recipe on another seed and "
                         "report on the suite's, so the reported trials never steer a choice")
     b.add_argument("--out", default=None, help="output folder (default: a new results/benchmark-<time>)")
+    b.add_argument("--overwrite", action="store_true", help="write into a non-empty --out (replacing its files)")
     cs = sub.add_parser("constrained", help="the constrained task MagNav-LowLoad-v0: controllers against mode 3 "
                         "at the episode cost budget")
     cs.add_argument("--trials", type=int, default=500, help="trials")
@@ -179,6 +181,7 @@ def main(argv: list[str] | None = None) -> int:
     cs.add_argument("--learned", action="append", default=None, metavar="NAME=PATH",
                     help="a learned recipe, as for benchmark (default: the shipped recipes)")
     cs.add_argument("--out", default=None, help="output folder (default: a new results/constrained-<time>)")
+    cs.add_argument("--overwrite", action="store_true", help="write into a non-empty --out (replacing its files)")
     cal = sub.add_parser("calibrate", help="fit the plant's uncertain parameters to a recorded run (log format: "
                          "magnav_gym.experiments.calibrate)")
     cal.add_argument("spec", nargs="?", default=None,
@@ -188,6 +191,8 @@ def main(argv: list[str] | None = None) -> int:
                      help="parametric-bootstrap replicates, each a full refit (default: the spec's 'bootstrap', 0)")
     cal.add_argument("--example", default=None, metavar="CSV",
                      help="instead: write a synthetic example log (and its hidden parameters beside it) to CSV")
+    cal.add_argument("--overwrite", action="store_true",
+                     help="write into a non-empty --out, or replace an existing --example file")
     tn = sub.add_parser("tune", help="hyperparameter search with Ray Tune (Optuna search, ASHA early stopping)")
     tn.add_argument("--algo", required=True, choices=["ppo", "sac"], help="Stable-Baselines3 algorithm")
     tn.add_argument("--space", default=None, help="search-space file (default configs/tune/<algo>.yaml)")
@@ -203,132 +208,159 @@ def main(argv: list[str] | None = None) -> int:
         sp.add_argument("--address", default=None, help="Ray cluster address, e.g. auto or ray://host:10001")
     b.add_argument("--resume", action="store_true", help="continue the run in --out, reusing its finished cells")
     args = ap.parse_args(argv)
+    from magnav_gym.fileio import discard_unused_outputs
     from magnav_gym.params import UserInputError
 
     try:
-        if args.cmd == "run":
-            from magnav_gym.fileio import output_dir
-
-            if args.seconds is not None and not (math.isfinite(args.seconds) and 0 < args.seconds <= 3600):
-                raise UserInputError(f"--seconds {args.seconds}: a duration in (0, 3600] s")
-            out = output_dir(args.out, "run", args.overwrite, root="runs")
-            run_episode(args.scenario, args.seed, args.seconds, str(out), args.config)
-        elif args.cmd == "evaluate":
-            from magnav_gym.experiments.evaluate import MAX_EPISODES, evaluate
-            from magnav_gym.fileio import output_dir
-
-            if not 1 <= args.episodes <= MAX_EPISODES:
-                raise UserInputError(f"--episodes {args.episodes}: an integer in 1..{MAX_EPISODES}")
-            out = output_dir(args.out, f"eval-{Path(args.policy).stem}-{args.scenario}", args.overwrite)
-            from magnav_gym.experiments.execution import make_backend
-
-            be = make_backend(args.backend, args.address)
-            try:
-                evaluate(args.policy, args.scenario, args.episodes, args.seed, str(out), args.config,
-                         allow_pickle=args.allow_pickle, overwrite=True, backend=be)
-            finally:
-                be.shutdown()
-        elif args.cmd == "reproduce":
-            from magnav_gym.experiments.reproduce import reproduce
-
-            if args.trials is not None and not 2 <= args.trials <= 100_000:
-                raise UserInputError(f"--trials {args.trials}: need 2..100000 (at least 2 for the statistics)")
-            reproduce(args.out, quick=args.quick, resume=args.resume, trials=args.trials, backend=args.backend,
-                      address=args.address)
-        elif args.cmd == "train":
-            from magnav_agents.train import train
-
-            if args.timesteps is not None and args.timesteps < 1:
-                raise UserInputError(f"--timesteps {args.timesteps}: must be >= 1")
-            kw = dict(timesteps=args.timesteps, config=args.config, env_config=args.env_config,
-                      n_envs=args.n_envs, checkpoint_every=args.checkpoint_every, eval_every=args.eval_every,
-                      threads=args.threads)
-            if args.seeds is not None:
-                from magnav_agents.train import parse_seeds, train_seeds
-
-                if args.resume:
-                    raise UserInputError("--seeds continues an interrupted multi-seed run by itself; drop --resume")
-                from magnav_gym.experiments.execution import make_backend
-
-                be = make_backend(args.backend, args.address)
-                try:
-                    train_seeds(args.algo, parse_seeds(args.seeds), out=args.out, backend=be, **kw)
-                finally:
-                    be.shutdown()
-            else:
-                if args.backend != "local":
-                    raise UserInputError("--backend ray trains several seeds at once: use it with --seeds")
-                train(args.algo, seed=args.seed, out=args.out, resume=args.resume, **kw)
-        elif args.cmd == "compare":
-            from magnav_gym.experiments.compare import compare
-
-            if not 2 <= args.trials <= 100_000:
-                raise UserInputError(f"--trials {args.trials}: need 2..100000 (at least 2 for the statistics)")
-            from magnav_gym.experiments.execution import make_backend
-
-            be = make_backend(args.backend, args.address)
-            try:
-                compare(tuple(p for p in args.policies.split(",") if p), args.trials, args.seed, args.out,
-                        backend=be)
-            finally:
-                be.shutdown()
-        elif args.cmd == "benchmark":
-            from magnav_gym.experiments.benchmark import benchmark
-
-            learned = _learned_arg(args.learned)
-            if args.trials is not None and not 2 <= args.trials <= 100_000:
-                raise UserInputError(f"--trials {args.trials}: need 2..100000")
-            from magnav_gym.experiments.execution import make_backend
-
-            be = make_backend(args.backend, args.address)
-            try:
-                benchmark(learned, suite=args.suite, tasks=args.tasks.split(",") if args.tasks else None,
-                          trials=args.trials, quick=args.quick, out=args.out, sweep=not args.no_sweep, backend=be,
-                          resume=args.resume, seed=args.seed)
-            finally:
-                be.shutdown()
-        elif args.cmd == "constrained":
-            from magnav_gym.experiments.constrained import constrained
-            from magnav_gym.experiments.execution import make_backend
-
-            learned = _learned_arg(args.learned)
-            be = make_backend(args.backend, args.address)
-            try:
-                constrained(learned, trials=args.trials, seed=args.seed, quick=args.quick, out=args.out, backend=be)
-            finally:
-                be.shutdown()
-        elif args.cmd == "calibrate":
-            from magnav_gym.experiments import calibrate as C
-
-            if args.example:
-                print(f"wrote {C.make_example_log(args.example)} (hidden parameters beside it)")
-            elif args.spec is None:
-                raise UserInputError("calibrate: give a spec file (e.g. the shipped example: magnav calibrate "
-                                     f"{C.example_spec()}), or --example CSV to write a synthetic log")
-            else:
-                from magnav_gym.experiments.execution import make_backend
-
-                be = make_backend(args.backend, args.address)
-                try:
-                    C.calibrate(C.find_spec(args.spec), out=args.out, bootstrap_replicates=args.bootstrap, backend=be)
-                finally:
-                    be.shutdown()
-        elif args.cmd == "tune":
-            from magnav_agents.tune import tune_hyperparameters
-
-            tune_hyperparameters(args.algo, space=args.space, trials=args.trials, timesteps=args.timesteps,
-                                 eval_every=args.eval_every, out=args.out, address=args.address)
+        with discard_unused_outputs():  # a command that fails before writing a result leaves no folder behind
+            _dispatch(args)
     except (UserInputError, FileNotFoundError, FileExistsError, PermissionError) as exc:
         # a user's mistake: one line that names it and the fix (anything else is a bug: full traceback)
-        msg = str(exc)
-        if type(exc).__name__ == "UnsafeFileError" and "--allow-pickle" not in msg:
-            msg += " (pass --allow-pickle only if you trust the file)"
-        print(f"magnav: error: {msg}", file=sys.stderr)
+        print(f"magnav: error: {_advice(args.cmd, exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as exc:
-        print(f"magnav: {exc or 'interrupted'}", file=sys.stderr)
+        print(f"magnav: {str(exc) or 'interrupted'}", file=sys.stderr)
         return 130
     return 0
+
+
+def _advice(cmd: str, exc: BaseException) -> str:
+    """The error line, advising only flags that ``cmd`` has (the agents' loader names --allow-pickle, which
+    only ``magnav evaluate`` offers)."""
+    msg = str(exc) or type(exc).__name__
+    if type(exc).__name__ == "UnsafeFileError":
+        if cmd == "evaluate":
+            if "--allow-pickle" not in msg:
+                msg += " (pass --allow-pickle only if you trust the file)"
+        else:
+            msg = msg.replace("--allow-pickle", "`magnav evaluate --allow-pickle`")
+    return msg
+
+
+def _dispatch(args) -> None:
+    from magnav_gym.params import UserInputError
+
+    if getattr(args, "seed", None) is not None and args.seed < 0:
+        raise UserInputError(f"--seed {args.seed}: a non-negative integer")
+    if args.cmd == "run":
+        from magnav_gym.fileio import output_dir
+
+        if args.seconds is not None and not (math.isfinite(args.seconds) and 0 < args.seconds <= 3600):
+            raise UserInputError(f"--seconds {args.seconds}: a duration in (0, 3600] s")
+        out = output_dir(args.out, "run", args.overwrite, root="runs", command="run",
+                         settings={"scenario": args.scenario, "config": args.config, "seed": args.seed,
+                                   "seconds": args.seconds})
+        run_episode(args.scenario, args.seed, args.seconds, str(out), args.config)
+    elif args.cmd == "evaluate":
+        from magnav_gym.experiments.evaluate import MAX_EPISODES, evaluate, evaluate_settings
+        from magnav_gym.fileio import output_dir
+
+        if not 1 <= args.episodes <= MAX_EPISODES:
+            raise UserInputError(f"--episodes {args.episodes}: an integer in 1..{MAX_EPISODES}")
+        out = output_dir(args.out, f"eval-{Path(args.policy).stem}-{args.scenario}", args.overwrite,
+                         command="evaluate", settings=evaluate_settings(args.policy, args.scenario, args.episodes,
+                                                                        args.seed, args.config))
+        from magnav_gym.experiments.execution import make_backend
+
+        be = make_backend(args.backend, args.address)
+        try:
+            evaluate(args.policy, args.scenario, args.episodes, args.seed, str(out), args.config,
+                     allow_pickle=args.allow_pickle, overwrite=True, backend=be)
+        finally:
+            be.shutdown()
+    elif args.cmd == "reproduce":
+        from magnav_gym.experiments.reproduce import reproduce
+
+        if args.trials is not None and not 2 <= args.trials <= 100_000:
+            raise UserInputError(f"--trials {args.trials}: need 2..100000 (at least 2 for the statistics)")
+        reproduce(args.out, quick=args.quick, resume=args.resume, trials=args.trials, backend=args.backend,
+                  address=args.address)
+    elif args.cmd == "train":
+        from magnav_agents.train import train
+
+        if args.timesteps is not None and args.timesteps < 1:
+            raise UserInputError(f"--timesteps {args.timesteps}: must be >= 1")
+        kw = dict(timesteps=args.timesteps, config=args.config, env_config=args.env_config,
+                  n_envs=args.n_envs, checkpoint_every=args.checkpoint_every, eval_every=args.eval_every,
+                  threads=args.threads)
+        if args.seeds is not None:
+            from magnav_agents.train import parse_seeds, train_seeds
+
+            if args.resume:
+                raise UserInputError("--seeds continues an interrupted multi-seed run by itself; drop --resume")
+            from magnav_gym.experiments.execution import make_backend
+
+            be = make_backend(args.backend, args.address)
+            try:
+                train_seeds(args.algo, parse_seeds(args.seeds), out=args.out, backend=be, **kw)
+            finally:
+                be.shutdown()
+        else:
+            if args.backend != "local":
+                raise UserInputError("--backend ray trains several seeds at once: use it with --seeds")
+            train(args.algo, seed=args.seed, out=args.out, resume=args.resume, **kw)
+    elif args.cmd == "compare":
+        from magnav_gym.experiments.compare import compare
+
+        if not 2 <= args.trials <= 100_000:
+            raise UserInputError(f"--trials {args.trials}: need 2..100000 (at least 2 for the statistics)")
+        from magnav_gym.experiments.execution import make_backend
+
+        be = make_backend(args.backend, args.address)
+        try:
+            compare(tuple(p for p in args.policies.split(",") if p), args.trials, args.seed, args.out,
+                    backend=be, overwrite=args.overwrite)
+        finally:
+            be.shutdown()
+    elif args.cmd == "benchmark":
+        from magnav_gym.experiments.benchmark import benchmark
+
+        learned = _learned_arg(args.learned)
+        if args.trials is not None and not 2 <= args.trials <= 100_000:
+            raise UserInputError(f"--trials {args.trials}: need 2..100000")
+        from magnav_gym.experiments.execution import make_backend
+
+        be = make_backend(args.backend, args.address)
+        try:
+            benchmark(learned, suite=args.suite, tasks=args.tasks.split(",") if args.tasks else None,
+                      trials=args.trials, quick=args.quick, out=args.out, sweep=not args.no_sweep, backend=be,
+                      resume=args.resume, seed=args.seed, overwrite=args.overwrite)
+        finally:
+            be.shutdown()
+    elif args.cmd == "constrained":
+        from magnav_gym.experiments.constrained import constrained
+        from magnav_gym.experiments.execution import make_backend
+
+        learned = _learned_arg(args.learned)
+        be = make_backend(args.backend, args.address)
+        try:
+            constrained(learned, trials=args.trials, seed=args.seed, quick=args.quick, out=args.out, backend=be,
+                        overwrite=args.overwrite)
+        finally:
+            be.shutdown()
+    elif args.cmd == "calibrate":
+        from magnav_gym.experiments import calibrate as C
+
+        if args.example:
+            print(f"wrote {C.make_example_log(args.example, overwrite=args.overwrite)} (hidden parameters "
+                  "beside it)")
+        elif args.spec is None:
+            raise UserInputError("calibrate: give a spec file (e.g. the shipped example: magnav calibrate "
+                                 f"{C.example_spec()}), or --example CSV to write a synthetic log")
+        else:
+            from magnav_gym.experiments.execution import make_backend
+
+            be = make_backend(args.backend, args.address)
+            try:
+                C.calibrate(C.find_spec(args.spec), out=args.out, bootstrap_replicates=args.bootstrap, backend=be,
+                            overwrite=args.overwrite)
+            finally:
+                be.shutdown()
+    elif args.cmd == "tune":
+        from magnav_agents.tune import tune_hyperparameters
+
+        tune_hyperparameters(args.algo, space=args.space, trials=args.trials, timesteps=args.timesteps,
+                             eval_every=args.eval_every, out=args.out, address=args.address)
 
 
 def _learned_arg(items) -> dict | None:

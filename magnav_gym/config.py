@@ -128,7 +128,26 @@ def _type_name(tp) -> str:
     return getattr(tp, "__name__", str(tp))
 
 
-def _coerce(tp, value, path: str):
+# Any number in a config beyond this magnitude is refused at load: no quantity of this model (SI units:
+# forces ~1e-6 N, lengths ~1e-2 m, magnetisation ~1e6 A/m) or weight of its reward comes near it, and past it
+# sums overflow (reward.normal_weight: 1e308 turned every reward into -inf / nan).
+ABSURD = 1e12
+
+
+def _check_number(v, path: str, allow_inf: bool):
+    if isinstance(v, float) and math.isnan(v):
+        raise ConfigError(f"{path} = nan: not a number; give a finite value")
+    if isinstance(v, float) and math.isinf(v):
+        if allow_inf:
+            return v
+        raise ConfigError(f"{path} = {v}: must be finite")
+    if abs(v) > ABSURD:
+        raise ConfigError(f"{path} = {v!r}: beyond any sensible value (|value| <= {ABSURD:g} in SI units); "
+                          "check the units and the exponent")
+    return v
+
+
+def _coerce(tp, value, path: str, allow_inf: bool = False):
     origin = typing.get_origin(tp)
     args = typing.get_args(tp)
     if dataclasses.is_dataclass(tp):
@@ -139,15 +158,15 @@ def _coerce(tp, value, path: str):
         if value is None and type(None) in args:
             return None
         inner = [a for a in args if a is not type(None)]
-        return _coerce(inner[0], value, path)
+        return _coerce(inner[0], value, path, allow_inf)
     if origin is tuple:
         if not isinstance(value, (list, tuple)):
             raise ConfigError(f"{path}: expected a list, got {value!r}")
         if len(args) == 2 and args[1] is Ellipsis:
-            return tuple(_coerce(args[0], v, f"{path}[{i}]") for i, v in enumerate(value))
+            return tuple(_coerce(args[0], v, f"{path}[{i}]", allow_inf) for i, v in enumerate(value))
         if len(args) != len(value):
             raise ConfigError(f"{path}: expected {len(args)} values, got {len(value)}: {value!r}")
-        return tuple(_coerce(a, v, f"{path}[{i}]") for i, (a, v) in enumerate(zip(args, value)))
+        return tuple(_coerce(a, v, f"{path}[{i}]", allow_inf) for i, (a, v) in enumerate(zip(args, value)))
     if tp is bool:
         if not isinstance(value, bool):
             raise ConfigError(f"{path}: expected true/false, got {value!r}")
@@ -156,17 +175,19 @@ def _coerce(tp, value, path: str):
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             if isinstance(value, str):
                 try:
-                    return float(value)
+                    number = float(value)
                 except ValueError:
-                    pass
+                    number = None
+                if number is not None:
+                    return _check_number(number, path, allow_inf)
             raise ConfigError(f"{path}: expected a number, got {value!r}")
-        return float(value)
+        return _check_number(float(value), path, allow_inf)
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
             if isinstance(value, float) and value.is_integer():
-                return int(value)
+                return _check_number(int(value), path, False)
             raise ConfigError(f"{path}: expected an integer, got {value!r}")
-        return value
+        return _check_number(value, path, False)
     if tp is str:
         if not isinstance(value, str):
             raise ConfigError(f"{path}: expected a string, got {value!r}")
@@ -187,11 +208,24 @@ def from_dict(cls, data, path: str = ""):
             hint = f" Did you mean {close[0]!r}?" if close else ""
             raise ConfigError(f"unknown config key {(path + '.' if path else '') + str(key)!r}.{hint} "
                               f"Valid keys of {label}: {', '.join(names)}")
-    kwargs = {k: _coerce(hints[k], v, f"{path + '.' if path else ''}{k}") for k, v in data.items()}
+    kwargs = {k: _coerce(hints[k], v, f"{path + '.' if path else ''}{k}", k in _inf_fields(cls))
+              for k, v in data.items()}
     try:
         return cls(**kwargs)
     except ParameterError as exc:
         raise ConfigError(f"{label}: {exc}") from None
+
+
+def _inf_fields(cls) -> frozenset[str]:
+    """Fields whose default is infinite (``inf`` there means "none": no filter, no upper clip), where a config
+    may say ``.inf`` too; every other number must be finite."""
+    out = set()
+    for f in dataclasses.fields(cls):
+        d = f.default
+        vals = d if isinstance(d, tuple) else (d,)
+        if any(isinstance(v, float) and math.isinf(v) for v in vals):
+            out.add(f.name)
+    return frozenset(out)
 
 
 def to_dict(obj) -> Any:

@@ -337,13 +337,25 @@ def _sweep_result(ns, kf, parts) -> dict[str, np.ndarray]:
 def benchmark(learned: dict[str, str | Path] | None = None, *, scripted=SCRIPTED, suite: str | Path | None = None,
               tasks: list[str] | None = None, trials: int | None = None, quick: bool = False,
               out: str | Path | None = None, sweep: bool = True, progress: bool = True,
-              quiet: bool = False, seed: int | None = None, backend=None, resume: bool = False) -> Path:
+              quiet: bool = False, seed: int | None = None, backend=None, resume: bool = False,
+              overwrite: bool = False, _command: str = "benchmark") -> Path:
     """Run every controller on every task of the suite and write the report (see the module docstring).
 
     learned: recipe name -> a shipped recipe folder, a run folder, or a glob of run folders (one per
     training seed); default: the shipped recipes. ``quick``: 50 trials per task and a coarse sweep.
     ``seed``: root of the trial seeds instead of the suite's (e.g. a validation seed for tuning a recipe,
-    keeping the suite's own trials for the reported comparison)."""
+    keeping the suite's own trials for the reported comparison). ``resume``: continue the run in ``out``
+    (the same command, settings and code: ``fileio.output_dir``), reusing its finished cells and sweep
+    units; ``overwrite``: write into a non-empty ``out``, replacing the files of the same names."""
+    from ..fileio import discard_unused_outputs
+
+    with discard_unused_outputs():
+        return _benchmark(learned, scripted, suite, tasks, trials, quick, out, sweep, progress, quiet, seed, backend,
+                          resume, overwrite, _command)
+
+
+def _benchmark(learned, scripted, suite, tasks, trials, quick, out, sweep, progress, quiet, seed, backend, resume,
+               overwrite, command) -> Path:
     import json
     import time
 
@@ -366,12 +378,14 @@ def benchmark(learned: dict[str, str | Path] | None = None, *, scripted=SCRIPTED
     controllers = [Controller(m, "scripted") for m in scripted] + [Controller("random", "random")]
     for seeds_of in recipes.values():
         controllers += seeds_of
-    if resume:
-        if out is None or not Path(out).is_dir():
-            raise FileNotFoundError(f"--resume needs the --out folder of the run to continue (got {out!r})")
-        outdir = Path(out)
-    else:
-        outdir = output_dir(out, "benchmark-quick" if quick else "benchmark")  # checked before any work
+    settings = {"suite": str(su.path.resolve()), "seed": su.seed, "trials": n, "quick": bool(quick),
+                "tasks": [t.name for t in chosen], "scripted": list(scripted), "sweep": bool(sweep),
+                "learned": {k: [str(Path(c.path).resolve()) for c in cs] for k, cs in recipes.items()}}
+    if resume and out is None:
+        raise FileNotFoundError("--resume needs the --out folder of the run to continue")
+    offers = ("--overwrite", "--resume") if command == "benchmark" else ("--overwrite",)
+    outdir = output_dir(out, "benchmark-quick" if quick else "benchmark", overwrite, command=command,
+                        settings=settings, resume=resume, offers=offers)  # checked before any work
 
     from .execution import progress_map
     from .results import ResultsDir
@@ -396,10 +410,18 @@ def benchmark(learned: dict[str, str | Path] | None = None, *, scripted=SCRIPTED
         if sweep:
             sweep_parts[task.name] = []
             for u in sweep_units(task, seeds[: (5 if quick else 20)], quick):
-                units.append(dict(u, key=(task.name, "__sweep__", u["sweep_first"])))
+                name = f"data/{task.name}/__sweep__{u['sweep_first']:04d}.npz"
+                meta = {"stage": "benchmark-sweep", "task": task.name, "task_config": to_dict(task.config),
+                        "unit": {k: u[k] for k in ("policy", "seeds")}}
+                data = rd.load_valid(name, meta) if resume else None
+                if data is not None:
+                    sweep_parts[task.name].append((u, data))
+                    continue
+                units.append(dict(u, key=(task.name, "__sweep__", u["sweep_first"]), name=name, meta=meta))
     for unit, res in progress_map(backend, rollout_unit, units, "benchmark units", progress):
         key = unit["key"]
         if key[1] == "__sweep__":
+            rd.save_npz(unit["name"], unit["meta"], **{k: res[k] for k in ("Er", "NMax")})
             sweep_parts[key[0]].append((unit, res))
         else:
             rd.save_npz(unit["name"], unit["meta"], **{k: res[k] for k in KEYS + ("terminated", "seeds")})  # arrays only

@@ -433,22 +433,33 @@ def _fit_log(spec: CalibrationSpec, base: PlantParams, log: RunLog, sigma: np.nd
 
 
 def calibrate(spec_path: str | Path, out: str | Path | None = None, *, quiet: bool = False,
-              progress: bool = True, bootstrap_replicates: int | None = None, backend=None) -> Path:
-    """Fit the spec's free parameters to its log; write the outputs of the module docstring."""
+              progress: bool = True, bootstrap_replicates: int | None = None, backend=None,
+              overwrite: bool = False) -> Path:
+    """Fit the spec's free parameters to its log; write the outputs of the module docstring. ``overwrite``:
+    write into a non-empty ``out``."""
+    from ..fileio import discard_unused_outputs
+
+    with discard_unused_outputs():
+        return _calibrate(spec_path, out, quiet, progress, bootstrap_replicates, backend, overwrite)
+
+
+def _calibrate(spec_path, out, quiet, progress, bootstrap_replicates, backend, overwrite) -> Path:
     from ..config import versions, write_run_record
     from ..fileio import atomic_write_text, output_dir
 
     t0 = time.perf_counter()
     spec = load_spec(spec_path)
     if bootstrap_replicates is not None:
-        if bootstrap_replicates < 0:
-            raise UserInputError(f"--bootstrap {bootstrap_replicates}: a number of replicates >= 0")
+        if isinstance(bootstrap_replicates, bool) or bootstrap_replicates < 0 or bootstrap_replicates == 1:
+            raise UserInputError(f"--bootstrap {bootstrap_replicates}: 0 (no bootstrap) or at least 2 replicates "
+                                 "(a spread needs two; 20 or more for a 95 % interval worth reading)")
         spec = dataclasses.replace(spec, bootstrap=int(bootstrap_replicates))
+    settings = {"spec": str(Path(spec.path).resolve()), "bootstrap": spec.bootstrap}
     if spec.targets is not None:
         if spec.bootstrap:
             raise ConfigError(f"{spec.path}: bootstrap resamples a log's noise; a target-metric fit has no log "
                               "(drop bootstrap, or fit a log)")
-        return fit_metrics(spec, out, quiet=quiet, progress=progress)
+        return fit_metrics(spec, out, quiet=quiet, progress=progress, overwrite=overwrite)
     if any(f.log_scale for f in spec.free):
         raise ConfigError(f"{spec.path}: log_scale is for target-metric fits; a log fit searches linear bounds")
     log = read_log(_resolve(spec, spec.log))
@@ -458,7 +469,8 @@ def calibrate(spec_path: str | Path, out: str | Path | None = None, *, quiet: bo
         raise UserInputError(f"the log's frame period {np.diff(log.t).mean():.6g} s differs from the base config's "
                              f"camera period {base.control_period:.6g} s: set plant.sensor.camera_rate in the base "
                              "config to the rig's camera rate")
-    outdir = output_dir(out, "calibrate")
+    _check_log_length(spec, log)
+    outdir = output_dir(out, "calibrate", overwrite, command="calibrate", settings=settings)
     sigma = _noise(spec, base)
     fit = _fit_log(spec, base, log, sigma, progress)
     cont, names, lo, hi, lat_range, lat_free, de, polished, ls, latency, profile, x_fit, resid, sim_of, \
@@ -567,6 +579,20 @@ def calibrate(spec_path: str | Path, out: str | Path | None = None, *, quiet: bo
         print(md)
         print(f"wrote {outdir}/report.md, calibration.json, calibrated.yaml, residuals.csv, fit.png")
     return outdir
+
+
+def _check_log_length(spec: CalibrationSpec, log: RunLog) -> None:
+    """The boundary of what a log can say: the camera frames after the largest latency tried must outnumber
+    the fitted continuous parameters (the spec's and the MO's start), or the fit is not over-determined and
+    its uncertainties mean nothing."""
+    lat = [f for f in spec.free if f.integer]
+    lat_max = int(round(lat[0].upper)) if lat else int(base_plant(spec).sensor.latency_frames)
+    n = len(_continuous(spec)) + 1
+    if log.frames - lat_max <= n:
+        raise UserInputError(f"{_resolve(spec, spec.log)}: {log.frames} frames cannot identify {n} parameters "
+                             f"({', '.join(f.param for f in _continuous(spec))} and the start position) with "
+                             f"latencies up to {lat_max} frames: the log needs more than {n + lat_max} frames "
+                             "(record a longer run)")
 
 
 def _verdict(rel: float) -> str:
@@ -860,7 +886,8 @@ def closed_loop_metrics(setting: Setting, mode: str, candidates: list[dict], see
     return means | {"lost": r.terminated.reshape(n_c, n_t).any(axis=1)}
 
 
-def fit_metrics(spec: CalibrationSpec, out=None, *, quiet: bool = False, progress: bool = True) -> Path:
+def fit_metrics(spec: CalibrationSpec, out=None, *, quiet: bool = False, progress: bool = True,
+                overwrite: bool = False) -> Path:
     """Fit the free parameters so that the scripted modes' mean metrics match the target file (relative
     residuals (sim / target - 1) / tolerance); the integer latency is profiled as in the log fit."""
 
@@ -871,7 +898,8 @@ def fit_metrics(spec: CalibrationSpec, out=None, *, quiet: bool = False, progres
     t0 = time.perf_counter()
     settings, tol, tseed = load_targets(spec)
     cfg = base_config(spec)
-    outdir = output_dir(out, "calibrate")
+    outdir = output_dir(out, "calibrate", overwrite, command="calibrate",
+                        settings={"spec": str(Path(spec.path).resolve()), "bootstrap": spec.bootstrap})
     lat_free = [f for f in spec.free if f.integer]
     cont = _continuous(spec)
     lat_range = (list(range(int(round(lat_free[0].lower)), int(round(lat_free[0].upper)) + 1)) if lat_free
@@ -1009,10 +1037,21 @@ EXAMPLE_HIDDEN = {"contact.dynamic_friction": 0.19, "contact.rolling_k0": 1.3e-4
 
 
 def make_example_log(path: str | Path, hidden: dict | None = None, seed: int = 11, policy: str = "mode3",
-                     scenario: str = "bench") -> Path:
+                     scenario: str = "bench", overwrite: bool = False) -> Path:
     """A 20 s bench run of this simulator under ``policy`` with ``hidden`` parameters (camera noise on),
-    logged in the calibration format; the hidden values are written beside it (``<name>.hidden.yaml``)."""
+    logged in the calibration format; the hidden values are written beside it (``<name>.hidden.yaml``).
+    An existing file of either name (a measured log, say) is refused unless ``overwrite``."""
     import yaml
+
+    from ..fileio import OutputExistsError
+
+    p = Path(path)
+    for f in (p, p.with_name(p.stem + ".hidden.yaml")):
+        if f.is_dir():
+            raise UserInputError(f"--example {f}: a folder of that name is in the way; pass a file name")
+        if f.exists() and not overwrite:
+            raise OutputExistsError(f"--example {p}: {f} exists (a recorded log?) and is not replaced: pass "
+                                    "another file name, or --overwrite to replace it")
 
     from ..controllers import make_policy
     from ..envs.magnav_env import MagNavEnv
@@ -1047,7 +1086,6 @@ def make_example_log(path: str | Path, hidden: dict | None = None, seed: int = 1
         done = bool(term or trunc)
     arr = np.array(rows)
     log = RunLog(arr[:, 0], arr[:, 1], arr[:, 2], arr[:, 3], arr[:, 4:6], arr[:, 6])
-    p = Path(path)
     write_log(p, log, f"synthetic {scenario} run of magnav-gym under {policy}, episode seed {seed}; hidden "
                       f"parameters in {p.stem}.hidden.yaml")
     atomic_write_text(p.with_name(p.stem + ".hidden.yaml"),

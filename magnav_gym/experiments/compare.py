@@ -16,7 +16,8 @@ TASKS = ("table4", "monte_carlo", "robustness")
 
 
 def compare(policies=("mode1", "mode2", "mode3", "ppo", "sac"), trials: int = 500, seed: int = 7,
-            out: str | None = None, progress: bool = True, quiet: bool = False, backend=None) -> Path:
+            out: str | None = None, progress: bool = True, quiet: bool = False, backend=None,
+            overwrite: bool = False) -> Path:
     from .evaluate import shipped_policies
 
     scripted = tuple(p for p in policies if p in POLICIES)
@@ -35,4 +36,5 @@ def compare(policies=("mode1", "mode2", "mode3", "ppo", "sac"), trials: int = 50
     if "mode3" not in scripted:
         scripted = scripted + ("mode3",)  # the reference of the goal check and the normalised scores
     return benchmark(learned, scripted=scripted, tasks=list(TASKS), trials=trials, seed=seed,
-                     out=out, sweep=False, progress=progress, quiet=quiet, backend=backend)
+                     out=out, sweep=False, progress=progress, quiet=quiet, backend=backend, overwrite=overwrite,
+                     _command="compare")

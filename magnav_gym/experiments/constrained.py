@@ -96,26 +96,37 @@ def tune_mode3(task: Task, trials: int = TUNE_TRIALS, backend=None, quick: bool 
 
 def constrained(learned: dict[str, str | Path] | None = None, *, trials: int = 500, seed: int = 7,
                 quick: bool = False, out: str | Path | None = None, progress: bool = True, quiet: bool = False,
-                backend=None, tune_trials: int | None = None) -> Path:
+                backend=None, tune_trials: int | None = None, overwrite: bool = False) -> Path:
     """Modes 1-3, mode 3 tuned to the budget and the learned recipes (default: the shipped ones) on the
-    constrained task; see the module docstring."""
+    constrained task; see the module docstring. ``overwrite``: write into a non-empty ``out``."""
+    from ..fileio import discard_unused_outputs
+
+    with discard_unused_outputs():
+        return _constrained(learned, trials, seed, quick, out, progress, quiet, backend, tune_trials, overwrite)
+
+
+def _constrained(learned, trials, seed, quick, out, progress, quiet, backend, tune_trials, overwrite) -> Path:
     from ..config import versions, write_run_record
     from ..fileio import atomic_write_text, output_dir
     from . import stats as S
     from .benchmark import shipped_recipes
     from .execution import LocalBackend, progress_map
-    from .rollout import trial_seeds
+    from .rollout import check_seed, trial_seeds
     from .units import rollout_unit
 
     t0 = time.perf_counter()
     if not 2 <= trials <= 100_000:
         raise UserInputError(f"trials = {trials}: need 2..100000")
+    check_seed(seed)
     task = _task()
     # default: the constrained recipes and, for reference, the general ones (shipped_recipes(None))
     recipes = {k: recipe_seeds(k, v) for k, v in (learned if learned is not None else shipped_recipes(None)).items()}
     learned_cs = [c for cs in recipes.values() for c in cs]
     _check_cost_units(task, learned_cs)
-    outdir = output_dir(out, "constrained-quick" if quick else "constrained")
+    settings = {"trials": trials, "seed": seed, "quick": bool(quick), "tune_trials": tune_trials,
+                "learned": {k: [str(Path(c.path).resolve()) for c in cs] for k, cs in recipes.items()}}
+    outdir = output_dir(out, "constrained-quick" if quick else "constrained", overwrite, command="constrained",
+                        settings=settings)
     be = backend or LocalBackend()
     tuned = tune_mode3(task, tune_trials or (8 if quick else TUNE_TRIALS), be, quick)
     seeds = trial_seeds(seed, trials)

@@ -17,10 +17,10 @@ import numpy as np
 
 from ..config import EnvConfig, make_config, to_dict, write_run_record
 from ..controllers import POLICIES, make_policy
-from ..fileio import atomic_write_text, output_dir
+from ..fileio import atomic_write_text, discard_unused_outputs, output_dir
 from ..metrics import DISPLAY, KEYS, UNITS
 from ..params import UserInputError
-from .rollout import rollout, trial_seeds
+from .rollout import check_seed, rollout, trial_seeds
 
 
 def shipped_policies() -> dict[str, Path]:
@@ -112,7 +112,7 @@ def _rollout_on(backend, policy: str, cfg: EnvConfig, seeds: list[int], allow_pi
         spec = {"kind": "scripted", "name": policy}
     else:
         if allow_pickle:
-            raise ValueError("--allow-pickle evaluations run on the local backend only")
+            raise UserInputError("--allow-pickle evaluations run on the local backend only: drop --backend ray")
         path = shipped_policies().get(policy, Path(policy))
         spec = {"kind": "learned", "path": str(path / "model.zip" if path.is_dir() else path)}
     units = [{"policy": spec, "config": to_dict(cfg), "seeds": c, "first": k}
@@ -176,6 +176,13 @@ def trials_csv(r) -> str:
 MAX_EPISODES = 100_000
 
 
+def evaluate_settings(policy, scenario, episodes, seed, config=None, overrides=None) -> dict:
+    """What an evaluation's folder records it was made with (``fileio.output_dir``)."""
+    return {"policy": str(policy), "scenario": scenario, "episodes": episodes, "seed": seed,
+            "config": None if config is None else str(config), "overrides": overrides}
+
+
+@discard_unused_outputs()
 def evaluate(policy: str, scenario: str = "mc", episodes: int = 100, seed: int = 7, out: str | None = None,
              config=None, overrides: dict | None = None, progress: bool = True, quiet: bool = False,
              allow_pickle: bool = False, overwrite: bool = False, backend=None) -> dict:
@@ -183,8 +190,10 @@ def evaluate(policy: str, scenario: str = "mc", episodes: int = 100, seed: int =
     non-empty folder is refused unless ``overwrite``; checked before the evaluation runs)."""
     if isinstance(episodes, bool) or not isinstance(episodes, int) or not 1 <= episodes <= MAX_EPISODES:
         raise UserInputError(f"episodes = {episodes!r}: an integer in 1..{MAX_EPISODES}")
+    check_seed(seed)
     if out is not None:
-        out = str(output_dir(out, "eval", overwrite))
+        out = str(output_dir(out, "eval", overwrite, command="evaluate",
+                             settings=evaluate_settings(policy, scenario, episodes, seed, config, overrides)))
     if config is None:  # a learned policy brings the env it was trained in
         config = policy_env_config(policy)
         cfg = make_config(config, scenario_name=scenario, overrides=overrides)

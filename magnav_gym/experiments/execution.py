@@ -57,6 +57,7 @@ class RayBackend:
             kw: dict[str, Any] = {"ignore_reinit_error": True, "include_dashboard": False, "log_to_driver": False,
                                   "configure_logging": False}
             if address:
+                _check_reachable(address)
                 kw["address"] = address
             elif num_cpus:
                 kw["num_cpus"] = int(num_cpus)
@@ -90,6 +91,31 @@ class RayBackend:
     def shutdown(self) -> None:
         if self._owned and self._ray.is_initialized():
             self._ray.shutdown()
+
+
+CONNECT_TIMEOUT = 3.0  # s: a cluster's head answers at once; Ray itself retries for minutes before it says a word
+
+
+def _check_reachable(address: str) -> None:
+    """Fail within seconds, naming the address and the fix, if nothing listens at a ``host:port`` or
+    ``ray://host:port`` address (``auto`` and other forms are left to Ray)."""
+    import socket
+
+    target = address[len("ray://"):] if address.startswith("ray://") else address
+    host, sep, port = target.rpartition(":")
+    if not sep or not host or not port.isdigit():
+        if address.startswith("ray://"):
+            raise UserInputError(f"--address {address!r}: use ray://host:port (e.g. ray://head-node:10001)")
+        return
+    if not 0 < int(port) < 65536:
+        raise UserInputError(f"--address {address!r}: port {port} is not a TCP port (1..65535)")
+    try:
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=CONNECT_TIMEOUT):
+            pass
+    except OSError as exc:
+        raise UserInputError(f"--backend ray: nothing answers at --address {address} ({exc.strerror or exc}); start "
+                             "the cluster's head there (`ray start --head`), give its address (host:6379, or "
+                             "ray://host:10001 for Ray Client), or drop --address for a local Ray instance") from None
 
 
 def _package_path() -> list[str]:

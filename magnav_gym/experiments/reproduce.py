@@ -19,7 +19,6 @@ One parameter set and one set of controller gains for everything; nothing is tun
 
 from __future__ import annotations
 
-import datetime as _dt
 import json
 import math
 from pathlib import Path
@@ -31,7 +30,7 @@ from ..fileio import save_figure
 from ..metrics import DISPLAY, KEYS, fmt
 from ..params import UserInputError
 from . import stats as S
-from .execution import ordered_map, progress_map
+from .execution import progress_map
 from .results import ResultsDir
 from .rollout import trial_seeds
 
@@ -137,8 +136,19 @@ def _pareto(run: ResultsDir, quick: bool, progress: bool, backend) -> dict:
     units = [{"policy": {"kind": "scripted", "name": "mode3",
                          "kwargs": {"n_star": ns[j:j + per].tolist(), "k_f": kf[j:j + per].tolist()}},
               "config": cfg, "seeds": [seed] * len(ns[j:j + per]), "first": j} for j in range(0, len(ns), per)]
-    got = ordered_map(backend, rollout_unit, units, "pareto", progress)
-    data = {"n_star": ns, "k_f": kf, **{k: np.concatenate([r[k] for r in got]) for k in KEYS}}
+    got, todo = {}, []
+    for u in units:  # each unit's result is kept as it finishes, so an interrupted sweep resumes where it was
+        name = f"pareto/unit_{u['first']:04d}.npz"
+        umeta = {**meta, "unit": {k: u[k] for k in ("policy", "seeds", "first")}}
+        part = run.load_valid(name, umeta)
+        if part is None:
+            todo.append(dict(u, name=name, meta=umeta))
+        else:
+            got[u["first"]] = part
+    for u, r in progress_map(backend, rollout_unit, todo, "pareto", progress):
+        run.save_npz(u["name"], u["meta"], **{k: r[k] for k in KEYS})
+        got[u["first"]] = r
+    data = {"n_star": ns, "k_f": kf, **{k: np.concatenate([got[u["first"]][k] for u in units]) for k in KEYS}}
     run.save_npz("pareto/data.npz", meta, **data)
     return data
 
@@ -271,14 +281,17 @@ def _learned_stage(run: ResultsDir, quick: bool, progress: bool, trials: int | N
         import stable_baselines3  # noqa: F401
     except ImportError:
         return "(skipped: the learned controllers need the `rl` extra)"
+    from ..fileio import read_output_record
+
     folder = run.path / "benchmark"
     if not (folder / "report.json").is_file():
-        if folder.exists():  # an interrupted benchmark stage: it is cheap, so run it again from scratch
-            import shutil
-
-            shutil.rmtree(folder)
+        # an interrupted stage is continued: its finished cells are reused (benchmark --resume checks that
+        # they are this stage's, with these settings and this code); a folder from before the record is redone
+        # in place (its files replaced, none deleted)
+        started = folder.is_dir() and any(folder.iterdir())
+        resume = started and read_output_record(folder) is not None
         benchmark(quick=quick, trials=trials if quick else None, out=folder, progress=progress, quiet=True,
-                  backend=backend)
+                  backend=backend, resume=resume, overwrite=started and not resume)
     return summary_table(json.loads((folder / "report.json").read_text()))
 
 
@@ -304,30 +317,44 @@ def reproduce(out: str | None = None, quick: bool = False, resume: bool = False,
 
 
 def _reproduce(out, quick, resume, progress, trials, quiet, _stop_after_chunks, backend) -> Path:
-    if resume:
+    from ..fileio import check_resumable, discard_unused_outputs, output_dir, read_output_record, record_output
+
+    with discard_unused_outputs():
+        if not resume:
+            trials = trials or (24 if quick else 500)
+            path = output_dir(out, f"reproduce{'-quick' if quick else ''}", command="reproduce",
+                              settings={"quick": bool(quick), "trials": trials}, offers=("--resume",))
+            return _stages(path, quick, trials, progress, quiet, _stop_after_chunks, backend)
         path = Path(out) if out else latest_run()
         if path is None or not path.is_dir():
             raise FileNotFoundError(f"--resume: no results folder {out or 'results/reproduce-*'} to resume; "
                                     "run without --resume first")
-        try:
-            meta = json.loads((path / "settings.json").read_text())
-            was_quick, was_trials = bool(meta["quick"]), int(meta["trials"])
-        except (OSError, ValueError, KeyError):
-            raise FileNotFoundError(f"--resume: {path} has no readable settings.json: it is not a reproduce "
-                                    "folder, or it was cut off before its first file; run again without --resume")
-        if trials is not None and trials != was_trials:
-            raise UserInputError(f"--resume: {path} was started with --trials {was_trials}, not {trials}: resume "
-                             "without --trials, or start a new run with --out")
-        if quick and not was_quick:
+        rec = read_output_record(path)
+        if rec is not None:
+            if rec.get("command") != "reproduce":
+                check_resumable(path, "reproduce")  # says whose folder it is
+            was = rec.get("settings") or {}
+        else:  # a folder from before the output record: its settings.json says what it is
+            try:
+                meta = json.loads((path / "settings.json").read_text())
+                was = {"quick": bool(meta["quick"]), "trials": int(meta["trials"])}
+            except (OSError, ValueError, KeyError, TypeError):
+                raise FileNotFoundError(f"--resume: {path} has no readable settings.json: it is not a reproduce "
+                                        "folder, or it was cut off before its first file; run again without "
+                                        "--resume") from None
+        if trials is not None and trials != was.get("trials"):
+            raise UserInputError(f"--resume: {path} was started with --trials {was.get('trials')}, not {trials}: "
+                                 "resume without --trials, or start a new run with another --out")
+        if quick and not was.get("quick"):
             raise UserInputError(f"--resume: {path} is a full run; resume it without --quick")
-        quick, trials = was_quick, was_trials
-    else:
-        stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
-        path = Path(out) if out else Path("results") / f"reproduce-{stamp}{'-quick' if quick else ''}"
-        if path.exists() and any(path.iterdir()):
-            raise FileExistsError(f"{path} exists and is not empty: pass --resume to continue it, or another "
-                                  "--out")
-        trials = trials or (24 if quick else 500)
+        if rec is None:
+            record_output(path, "reproduce", was)
+        output_dir(path, "reproduce", command="reproduce", settings=was, resume=True)  # checks the code version
+        return _stages(path, bool(was.get("quick")), int(was["trials"]), progress, quiet, _stop_after_chunks,
+                       backend)
+
+
+def _stages(path: Path, quick: bool, trials: int, progress, quiet, _stop_after_chunks, backend) -> Path:
     run = ResultsDir(path)
     chunk = min(trials, 100)
     if not run.has("settings.json"):

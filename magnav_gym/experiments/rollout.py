@@ -18,7 +18,17 @@ from ..metrics import KEYS
 from ..physics import plant as P
 
 
+def check_seed(seed, what: str = "seed") -> int:
+    """A trial-seed root: a non-negative integer (numpy's SeedSequence takes no other)."""
+    from ..params import UserInputError
+
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise UserInputError(f"{what} = {seed!r}: a non-negative integer")
+    return int(seed)
+
+
 def trial_seeds(seed: int, n: int) -> list[int]:
+    check_seed(seed)
     return [int(c.generate_state(1)[0]) for c in np.random.SeedSequence(seed).spawn(n)]
 
 
