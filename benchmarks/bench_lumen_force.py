@@ -12,6 +12,8 @@ noisy, shared machine slows them alike, and the ratios are formed per round (med
   table_rand   lumen_table.lumen_table_world at the same random points (a cache miss per lookup)
   table_walk   the same along a slow walk (0.1 um and 1e-5 rad per call, as plant substeps move),
                the cost when the cells stay in the CPU cache
+  table_kept   the same walk keeping the cell's trilinear patch across calls (lumen_table_world_cached),
+               as MagNav-v0's plant keeps its 1-D cell
   v0_table     MagNav-v0's bilinear 1-D table (forces.table_lookup) at random (dx, theta), for scale
 
 It also prints the public entry points' throughput (lumen_force and LumenForceTable.force on arrays, input
@@ -38,7 +40,8 @@ from magnav_gym.params import profile  # noqa: E402
 from magnav_gym.physics.field import grad_h2_world  # noqa: E402
 from magnav_gym.physics.forces import FD_STEP, force_table, table_lookup  # noqa: E402
 from magnav_gym.physics.lumen_field import lumen_force, lumen_half_grad_h2, to_yaw_frame  # noqa: E402
-from magnav_gym.physics.lumen_table import lumen_force_table, lumen_table_world  # noqa: E402
+from magnav_gym.physics.lumen_table import (LUMEN_NO_CELL, lumen_force_table, lumen_table_world,  # noqa: E402
+                                            lumen_table_world_cached)
 
 FULL_SCALE = 2.5e-6  # N
 
@@ -78,6 +81,18 @@ def _table_walk(data, meta, n, dx0, dy0, psi0, theta0):
         k = i % 50_000  # back and forth within 5 mm, 0.5 rad: the MO stays in the table's range
         g = lumen_table_world(data, meta, dx0 + 1e-7 * k, dy0 - 0.5e-7 * k, psi0 + 1e-5 * k, theta0 + 1e-5 * k)
         s += g[0] + g[1] + g[2]
+    return s
+
+
+@nb.njit(cache=True)
+def _table_kept(data, meta, n, dx0, dy0, psi0, theta0):
+    s = 0.0
+    cell = LUMEN_NO_CELL
+    for i in range(n):
+        k = i % 50_000
+        gx, gy, gz, cell = lumen_table_world_cached(data, meta, cell, dx0 + 1e-7 * k, dy0 - 0.5e-7 * k,
+                                                    psi0 + 1e-5 * k, theta0 + 1e-5 * k)
+        s += gx + gy + gz
     return s
 
 
@@ -126,6 +141,7 @@ def main(argv=None) -> None:
         "exact_fd": lambda: _exact_fd(off, poses, a, b, c),
         "table_rand": lambda: _table(tab.data, tab.meta, off, poses),
         "table_walk": lambda: _table_walk(tab.data, tab.meta, n, -0.004, 0.002, 0.3, 0.9),
+        "table_kept": lambda: _table_kept(tab.data, tab.meta, n, -0.004, 0.002, 0.3, 0.9),
         "v0_table": lambda: _v0_table(tab1.data, tab1.meta, dx1, th1),
     }
     for fn in kernels.values():  # warm-up: compile or load, touch the tables
@@ -146,8 +162,8 @@ def main(argv=None) -> None:
         med = statistics.median(r)
         print(f"| {k} | {med / 1e6:.2f} | {min(r) / 1e6:.2f}-{max(r) / 1e6:.2f} | {1e9 / med:.0f} |")
     print("\nratios per round (median, min-max):")
-    for num, den in (("table_rand", "exact"), ("table_walk", "exact"), ("exact", "exact_fd"),
-                     ("table_walk", "v0_table")):
+    for num, den in (("table_rand", "exact"), ("table_walk", "exact"), ("table_kept", "exact"),
+                     ("table_kept", "table_walk"), ("exact", "exact_fd"), ("table_walk", "v0_table")):
         q = [x / y for x, y in zip(rates[num], rates[den])]
         print(f"  {num} / {den}: {statistics.median(q):.1f}x ({min(q):.1f}-{max(q):.1f})")
 

@@ -53,13 +53,12 @@ def _build(meta, out):
             out[l, j, i, 2] = g[2]
 
 
-@nb.njit(cache=True)
-def lumen_table_lookup(data, meta, u, v, theta):
-    """G = (1/2) grad |h|^2 (1/m) in the yaw frame at yaw-frame offset (u, v) of the MO on the floor and
-    tilt theta: trilinear on the table, the exact closed form beyond it (|u| or |v| >= R)."""
+@nb.njit(cache=True, inline="always")
+def lumen_table_coords(meta, u, v, theta):
+    """Grid coordinates (fu, fv, ft) in cells of the yaw-frame offset (u, v) and tilt theta, mapped into
+    the stored domain, with the signs (s_u, s_v) that map G back, and whether (u, v) lies in the table."""
     r = meta[0]
-    if abs(u) >= r or abs(v) >= r:
-        return lumen_half_grad_h2(u, v, meta[6], 0.0, theta, meta[7], meta[8], meta[9])
+    inside = abs(u) < r and abs(v) < r
     t = wrap_half_pi(theta)
     su = 1.0
     sv = 1.0
@@ -70,37 +69,100 @@ def lumen_table_lookup(data, meta, u, v, theta):
     if v < 0.0:
         v = -v
         sv = -1.0
-    fu = (u + r) * meta[1]
-    fv = v * meta[1]
-    ft = t * meta[4]
+    return (u + r) * meta[1], v * meta[1], t * meta[4], su, sv, inside
+
+
+# a cell no grid coordinate lies in: the initial value of a kernel's cached cell
+LUMEN_NO_CELL = (-2.0,) * 3 + (0.0,) * 24
+
+
+@nb.njit(cache=True, inline="always")
+def _patch(data, i, j, l, k):
+    """Coefficients of 1, a, b, c, ab, ac, bc, abc of the trilinear patch of component k in cell (i, j, l)."""
+    f000 = np.float64(data[l, j, i, k])
+    f100 = np.float64(data[l, j, i + 1, k])
+    f010 = np.float64(data[l, j + 1, i, k])
+    f001 = np.float64(data[l + 1, j, i, k])
+    f110 = np.float64(data[l, j + 1, i + 1, k])
+    f101 = np.float64(data[l + 1, j, i + 1, k])
+    f011 = np.float64(data[l + 1, j + 1, i, k])
+    f111 = np.float64(data[l + 1, j + 1, i + 1, k])
+    return (f000, f100 - f000, f010 - f000, f001 - f000, f110 - f100 - f010 + f000, f101 - f100 - f001 + f000,
+            f011 - f010 - f001 + f000, f111 - f110 - f101 - f011 + f100 + f010 + f001 - f000)
+
+
+@nb.njit(cache=True, inline="always")
+def lumen_table_cell(data, meta, fu, fv, ft):
+    """The trilinear patch of the cell holding grid coordinates (fu, fv, ft) (in the table): its origin
+    (i, j, l), then per component of G the coefficients of 1, a, b, c, ab, ac, bc, abc in the fractions
+    (a, b, c) = (fu - i, fv - j, ft - l). As MagNav-v0's plant does with its 1-D cell, a kernel can keep it
+    while the MO and the magnet stay in the cell (``lumen_in_cell``) and evaluate it (``lumen_cell_value``)."""
     i = min(int(fu), int(meta[2]) - 2)
     j = min(int(fv), int(meta[3]) - 2)
     l = min(int(ft), int(meta[5]) - 2)
-    fu -= i
-    fv -= j
-    ft -= l
-    g0 = 0.0
-    g1 = 0.0
-    g2 = 0.0
-    for dl in range(2):
-        wl = ft if dl else 1.0 - ft
-        for dj in range(2):
-            wlj = wl * (fv if dj else 1.0 - fv)
-            for di in range(2):
-                w = wlj * (fu if di else 1.0 - fu)
-                g0 += w * data[l + dl, j + dj, i + di, 0]
-                g1 += w * data[l + dl, j + dj, i + di, 1]
-                g2 += w * data[l + dl, j + dj, i + di, 2]
-    return su * g0, sv * g1, g2
+    return ((float(i), float(j), float(l)) + _patch(data, i, j, l, 0) + _patch(data, i, j, l, 1)
+            + _patch(data, i, j, l, 2))
+
+
+@nb.njit(cache=True, inline="always")
+def lumen_in_cell(cell, fu, fv, ft):
+    return (fu >= cell[0] and fu <= cell[0] + 1.0 and fv >= cell[1] and fv <= cell[1] + 1.0
+            and ft >= cell[2] and ft <= cell[2] + 1.0)
+
+
+@nb.njit(cache=True, inline="always")
+def _patch_value(cell, o, a, b, c):
+    return (cell[o] + a * (cell[o + 1] + b * cell[o + 4]) + b * cell[o + 2]
+            + c * (cell[o + 3] + a * cell[o + 5] + b * (cell[o + 6] + a * cell[o + 7])))
+
+
+@nb.njit(cache=True, inline="always")
+def lumen_cell_value(cell, fu, fv, ft, su, sv):
+    """G (yaw frame) at grid coordinates (fu, fv, ft) from the patch of their cell, signs restored."""
+    a = fu - cell[0]
+    b = fv - cell[1]
+    c = ft - cell[2]
+    return (su * _patch_value(cell, 3, a, b, c), sv * _patch_value(cell, 11, a, b, c),
+            _patch_value(cell, 19, a, b, c))
+
+
+@nb.njit(cache=True, inline="always")
+def lumen_table_lookup_cached(data, meta, cell, u, v, theta):
+    """G (1/m, yaw frame) at yaw-frame offset (u, v) of the MO on the floor and tilt theta, and the cell:
+    trilinear on the table from ``cell`` if (u, v, theta) is still in it, else from the cell reloaded (start
+    with ``LUMEN_NO_CELL``); the exact closed form beyond the table (|u| or |v| >= R)."""
+    fu, fv, ft, su, sv, inside = lumen_table_coords(meta, u, v, theta)
+    if not inside:
+        gu, gv, gz = lumen_half_grad_h2(u, v, meta[6], 0.0, theta, meta[7], meta[8], meta[9])
+        return gu, gv, gz, cell
+    if not lumen_in_cell(cell, fu, fv, ft):
+        cell = lumen_table_cell(data, meta, fu, fv, ft)
+    gu, gv, gz = lumen_cell_value(cell, fu, fv, ft, su, sv)
+    return gu, gv, gz, cell
+
+
+@nb.njit(cache=True)
+def lumen_table_lookup(data, meta, u, v, theta):
+    """``lumen_table_lookup_cached`` without a kept cell: G (1/m, yaw frame)."""
+    g = lumen_table_lookup_cached(data, meta, LUMEN_NO_CELL, u, v, theta)
+    return g[0], g[1], g[2]
+
+
+@nb.njit(cache=True, inline="always")
+def lumen_table_world_cached(data, meta, cell, dx, dy, psi, theta):
+    """World-frame G at horizontal offset (dx, dy) = MO - magnet centre, magnet yaw psi and tilt theta, and
+    the kept cell (``lumen_table_lookup_cached``): what a plant substep calls."""
+    cp = math.cos(psi)
+    sp = math.sin(psi)
+    gu, gv, gz, cell = lumen_table_lookup_cached(data, meta, cell, cp * dx + sp * dy, cp * dy - sp * dx, theta)
+    return cp * gu - sp * gv, sp * gu + cp * gv, gz, cell
 
 
 @nb.njit(cache=True)
 def lumen_table_world(data, meta, dx, dy, psi, theta):
-    """World-frame G at horizontal offset (dx, dy) = MO - magnet centre, magnet yaw psi and tilt theta."""
-    cp = math.cos(psi)
-    sp = math.sin(psi)
-    gu, gv, gz = lumen_table_lookup(data, meta, cp * dx + sp * dy, cp * dy - sp * dx, theta)
-    return cp * gu - sp * gv, sp * gu + cp * gv, gz
+    """``lumen_table_world_cached`` without a kept cell."""
+    g = lumen_table_world_cached(data, meta, LUMEN_NO_CELL, dx, dy, psi, theta)
+    return g[0], g[1], g[2]
 
 
 @nb.njit(cache=True)
