@@ -153,11 +153,11 @@ def _half_sides(params) -> tuple[float, float, float]:
     return 0.5 * m.side_x, 0.5 * m.side_y, 0.5 * m.side_z
 
 
-def _checked(points, pose, params, margin: float) -> tuple[np.ndarray, np.ndarray]:
+def check_inputs(points, pose, params, margin: float) -> tuple[np.ndarray, np.ndarray]:
     """points as a float (n, 3) array and pose as (1, 4) or (n, 4), or a UserInputError naming the problem.
 
-    Points within ``margin`` of the magnet (or inside it) are refused: the MO centre is at least its radius
-    from the magnet's surface, and the field's closed form is not the force's there (H inside is B/mu0 - M).
+    Points inside the magnet or within ``margin`` of it are refused: the MO centre cannot be there (it is at
+    least the MO's radius from the magnet's surface), and inside, the closed form is H = B/mu0 - M.
     """
     if not isinstance(params, PlantParams):
         raise UserInputError(f"params must be a PlantParams (magnav_gym.params.profile('P')), got "
@@ -206,7 +206,7 @@ def lumen_field_H(points, pose, params) -> np.ndarray:
     ``pose`` is one pose (4,) or one per point (n, 4); ``params`` a PlantParams (magnet sides, M, z_m).
     Points inside the magnet are refused (its H there is B/mu0 - M; use ``field.field_H`` for that).
     """
-    pts, pos = _checked(points, pose, params, 0.0)
+    pts, pos = check_inputs(points, pose, params, 0.0)
     out = np.empty_like(pts)
     _field_many(pts, pos, params.magnet_z, *_half_sides(params), out)
     return out * params.magnet.magnetization
@@ -221,7 +221,7 @@ def lumen_force(points, pose, params) -> np.ndarray:
     and is not used here (y_m is an axis of the pose). Points inside the magnet (or within 1 um of it) are
     refused.
     """
-    pts, pos = _checked(points, pose, params, 1e-6)
+    pts, pos = check_inputs(points, pose, params, 1e-6)
     out = np.empty_like(pts)
     _half_grad_many(pts, pos, params.magnet_z, *_half_sides(params), out)
     return out * params.force_constant

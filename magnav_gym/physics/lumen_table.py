@@ -29,7 +29,7 @@ import numpy as np
 
 from ..params import PlantParams, UserInputError
 from .forces import cache_dir, wrap_half_pi
-from .lumen_field import _checked, lumen_half_grad_h2
+from .lumen_field import check_inputs, lumen_half_grad_h2
 
 TABLE_FORMAT = 1  # bump when the field or force kernels change: invalidates the disk cache
 HALF_RANGE = 0.03  # m, R
@@ -222,7 +222,7 @@ class LumenForceTable:
                                  f"{np.shape(xy)}")
         p = self.params
         z = p.contact.wall_z + p.mo.radius
-        pts, pos = _checked(np.column_stack([xy, np.full(len(xy), z)]), pose, p, 1e-6)
+        pts, pos = check_inputs(np.column_stack([xy, np.full(len(xy), z)]), pose, p, 1e-6)
         out = np.empty_like(pts)
         _world_many(self.data, self.meta, pts, pos, out)
         return out * p.force_constant
