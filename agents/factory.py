@@ -97,7 +97,7 @@ def restore_vecnormalize(venv, path: str | Path, training: bool = True):
 
     from stable_baselines3.common.vec_env import VecNormalize
 
-    load_normalization(path)  # validates
+    load_normalization(path, int(np.prod(venv.observation_space.shape)))  # validates
     d = json.loads(Path(path).read_text())
     vn = VecNormalize(venv, training=training, norm_obs=d["norm_obs"], norm_reward=d["norm_reward"] and training,
                       clip_obs=d["clip_obs"], clip_reward=d["clip_reward"], gamma=d["gamma"], epsilon=d["epsilon"])
@@ -112,21 +112,40 @@ class _Stats:
         self.mean, self.var = np.asarray(mean, dtype=np.float64), np.asarray(var, dtype=np.float64)
 
 
-def load_normalization(path: str | Path) -> tuple[_Stats | None, float, float]:
-    """(obs statistics or None, clip_obs, epsilon) from ``save_normalization``'s JSON."""
+def load_normalization(path: str | Path, n_obs: int | None = None) -> tuple[_Stats | None, float, float]:
+    """(obs statistics or None, clip_obs, epsilon) from ``save_normalization``'s JSON, checked: finite means,
+    finite non-negative variances of one shape (``n_obs`` entries when given), clip_obs and epsilon finite and
+    positive. Anything else is refused with the file's name (statistics that do not belong to the model would
+    feed it observations it never saw)."""
     import json
 
     p = Path(path)
+    fix = "restore the vecnormalize.json that `magnav train` wrote with this model (or train it again)"
     try:
         d = json.loads(p.read_text())
         if d.get("format") != "magnav-vecnormalize-1":
             raise UserInputError(f"unknown format {d.get('format')!r}")
+        clip, eps = float(d["clip_obs"]), float(d["epsilon"])
         stats = _Stats(d["mean"], d["var"]) if d["norm_obs"] else None
-        if stats is not None and (stats.mean.shape != stats.var.shape or not np.all(np.isfinite(stats.var))):
-            raise UserInputError("mean and var must be finite arrays of one shape")
-        return stats, float(d["clip_obs"]), float(d["epsilon"])
     except (OSError, ValueError, KeyError, TypeError) as exc:
-        raise UserInputError(f"{p}: not a valid normalisation file ({exc}); it is written by `magnav train`") from None
+        raise UserInputError(f"{p}: not a valid normalisation file ({exc}); {fix}") from None
+    problem = None
+    if not (np.isfinite(clip) and clip > 0):
+        problem = f"clip_obs is {clip!r} (needs a finite value > 0)"
+    elif not (np.isfinite(eps) and eps > 0):
+        problem = f"epsilon is {eps!r} (needs a finite value > 0)"
+    elif stats is not None:
+        if stats.mean.ndim != 1 or stats.mean.shape != stats.var.shape:
+            problem = f"mean and var have shapes {stats.mean.shape} and {stats.var.shape} (need one 1-D shape)"
+        elif not (np.all(np.isfinite(stats.mean)) and np.all(np.isfinite(stats.var))):
+            problem = "mean or var has non-finite entries"
+        elif np.any(stats.var < 0):
+            problem = f"var has negative entries ({float(stats.var.min())!r})"
+        elif n_obs is not None and stats.mean.shape != (n_obs,):
+            problem = f"statistics of {stats.mean.shape[0]} observations, but the model takes {n_obs}"
+    if problem:
+        raise UserInputError(f"{p}: invalid normalisation statistics: {problem}; {fix}")
+    return stats, clip, eps
 
 
 def vecnormalize_path(model_path: Path, suffix: str = ".json") -> Path | None:
@@ -166,6 +185,50 @@ def _own_policy_class(record: dict):
     return found[0] if len(found) == 1 else None
 
 
+MAX_DATA_BYTES = 16 * 2**20  # a model zip's JSON ("data"); the project's are ~20 kB
+MAX_WEIGHTS_BYTES = 2**30  # its policy.pth (the shipped ones are < 1 MB)
+MAX_LAYERS, MAX_WIDTH, MAX_HEADS = 64, 2**16, 4096  # bounds on what a policy_kwargs may ask to build
+
+
+def _layer_lists(net_arch) -> dict[str, list]:
+    """SB3's net_arch forms: a list of widths (the same for actor and critic) or {pi: [...], vf|qf: [...]}."""
+    if isinstance(net_arch, list):
+        return {"pi": net_arch, "q": net_arch}
+    if isinstance(net_arch, dict) and net_arch and set(net_arch) <= {"pi", "vf", "qf"}:
+        return {("q" if k in ("vf", "qf") else k): v for k, v in net_arch.items()}
+    raise ValueError(f"net_arch {net_arch!r} is neither a list of layer widths nor a mapping {{pi, vf|qf}}")
+
+
+def check_architecture(path: Path, algo: str, kwargs: dict, n_obs: int, n_act: int, n_weights: int) -> None:
+    """Refuse, before anything is built, a ``policy_kwargs`` that asks for more than the file holds: layer
+    widths must be positive integers (bounded), and the parameters the network would have at least (its
+    weight matrices, without biases) must not exceed the ``n_weights`` numbers of the file's own weights, so a
+    few bytes of JSON cannot make this process allocate gigabytes."""
+    def count(name, v, most):
+        if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= most:
+            raise ValueError(f"{name} = {v!r} (needs an integer in 1..{most})")
+        return v
+
+    try:
+        lists = _layer_lists(kwargs.get("net_arch", []))
+        ppo = algo == "ppo"  # one value net on the observation; SAC/TQC: n_critics Q-nets (and targets) on (obs, act)
+        copies = 1 if ppo else 2 * count("n_critics", kwargs.get("n_critics", 2), 64)
+        quantiles = count("n_quantiles", kwargs.get("n_quantiles", 1), MAX_HEADS)
+        least = 0
+        for key, widths in lists.items():
+            if not isinstance(widths, list) or len(widths) > MAX_LAYERS:
+                raise ValueError(f"net_arch {key}: {widths!r} (needs a list of at most {MAX_LAYERS} widths)")
+            q = key == "q"
+            dims = [n_obs + (n_act if q and not ppo else 0)] + [count("a net_arch width", w, MAX_WIDTH) for w in widths]
+            weights = sum(a * b for a, b in zip(dims, dims[1:])) + dims[-1] * (quantiles if q else 1)
+            least += (copies if q else 1) * weights
+    except ValueError as exc:
+        raise UserInputError(f"{path}: policy_kwargs refused: {exc}") from None
+    if least > n_weights:
+        raise UserInputError(f"{path}: policy_kwargs {kwargs} describe a network of at least {least} parameters, "
+                             f"more than the {n_weights} its weights hold: the file is damaged or was edited")
+
+
 class WeightsPolicy:
     """An SB3 PPO, SAC or TQC (sb3-contrib) policy network rebuilt from a model zip without unpickling anything: the
     architecture from the zip's plain-JSON ``policy_kwargs``, the weights through
@@ -181,9 +244,15 @@ class WeightsPolicy:
         path = Path(zip_path)
         try:
             with zipfile.ZipFile(path) as zf:
+                for name, most in (("data", MAX_DATA_BYTES), ("policy.pth", MAX_WEIGHTS_BYTES)):
+                    if zf.getinfo(name).file_size > most:  # checked before anything is inflated
+                        raise UserInputError(f"{path}: its {name} inflates to {zf.getinfo(name).file_size} bytes "
+                                             f"(at most {most} for a policy of this project); not loaded")
                 data = json.loads(zf.read("data"))
                 weights = zf.read("policy.pth")
         except (OSError, KeyError, ValueError, zipfile.BadZipFile) as exc:
+            if isinstance(exc, UserInputError):
+                raise
             raise UserInputError(f"{path}: not a readable Stable-Baselines3 model ({exc})") from None
         module = str((data.get("policy_class") or {}).get("__module__", ""))
         if module.startswith("stable_baselines3.sac"):
@@ -211,9 +280,21 @@ class WeightsPolicy:
                              f"{tuple(observation_space.shape)}: evaluate it in the env it was trained in")
         if self.algo == "ppo" and "use_sde" not in kwargs:  # PPO passes gSDE as its own argument, SAC in the kwargs
             kwargs = {**kwargs, "use_sde": bool(data.get("use_sde", False))}
-        self.policy = cls(observation_space, action_space, lambda _: 0.0, **kwargs)
-        state = torch.load(io.BytesIO(weights), map_location="cpu", weights_only=True)
-        self.policy.load_state_dict(state)
+        state = torch.load(io.BytesIO(weights), map_location="cpu", weights_only=True)  # no pickled object
+        if not isinstance(state, dict) or not all(isinstance(v, torch.Tensor) for v in state.values()):
+            raise UserInputError(f"{path}: its policy.pth is not a state dict of tensors; the file is damaged")
+        check_architecture(path, self.algo, kwargs, int(np.prod(observation_space.shape)),
+                           int(np.prod(action_space.shape)), sum(int(v.numel()) for v in state.values()))
+        try:
+            self.policy = cls(observation_space, action_space, lambda _: 0.0, **kwargs)
+        except (TypeError, ValueError, KeyError, AssertionError) as exc:
+            raise UserInputError(f"{path}: its policy_kwargs {kwargs} do not build a {self.algo.upper()} policy "
+                                 f"({exc}); it is not a model of `magnav train`") from None
+        try:
+            self.policy.load_state_dict(state)
+        except RuntimeError as exc:
+            raise UserInputError(f"{path}: its weights do not fit the network its policy_kwargs describe "
+                                 f"({str(exc).splitlines()[0]}); the file is damaged or was edited") from None
         self.policy.set_training_mode(False)
         if kwargs.get("use_sde"):  # gSDE: its noise matrix is sampled, not saved; only stochastic actions use it
             (self.policy if self.algo == "ppo" else self.policy.actor).reset_noise()
@@ -231,30 +312,101 @@ def load_agent(path: str | Path, config=None, *, allow_pickle: bool = False) -> 
     (``WeightsPolicy``) and the statistics are read from ``vecnormalize.json``. ``config`` is the env the
     policy runs in (its spaces; default: the env config beside the model). ``allow_pickle=True`` loads
     with SB3's ``load`` (cloudpickle) and reads a ``vecnormalize.pkl``: a crafted file can run any code, so
-    only use it for files you trust."""
+    only use it for files you trust.
+
+    The one gate every caller passes (evaluate, benchmark, the work units, ship): a policy runs only in the
+    interface it was trained with. The record of its training env (``env.yaml``, ``run.yaml`` or rl_zoo3's
+    ``config.yml``) must be beside it and ``config``'s action and observation must equal that env's; a policy
+    trained under normalisation needs its statistics, and they must be valid for its observations."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"policy file {str(path)!r} not found")
+    trained = trained_interface(path)
+    if config is None:
+        config = trained
+    else:
+        check_interface(path, trained, config)
     if allow_pickle:
         return _load_pickled(path)
     from magnav_gym.envs.spaces import ObservationLayout, action_space
 
-    if config is None:
-        from magnav_gym.experiments.benchmark import learned_interface
-
-        config = learned_interface(path)
     return _with_statistics(WeightsPolicy(path, ObservationLayout(config.observation).space(), action_space()),
                             path, allow_pickle=False)
+
+
+TRAINING_RECORDS = ("env.yaml", "run.yaml")  # beside model.zip: the env it was trained in (ship / magnav train)
+
+
+def _zoo_config(path: Path) -> Path:
+    return path.parent / path.stem / "config.yml"  # an rl_zoo3 run: <run>/<env id>.zip, <run>/<env id>/config.yml
+
+
+def trained_interface(path: Path):
+    """The env ``path`` (a model zip) was trained in, from the record beside it; a clear error without one
+    (never a guess: a policy evaluated in another interface gives wrong numbers without failing)."""
+    from magnav_gym.experiments.benchmark import learned_interface
+
+    if not any((path.parent / f).is_file() for f in TRAINING_RECORDS) and not _zoo_config(path).is_file():
+        raise FileNotFoundError(
+            f"{path.parent}: no env.yaml or run.yaml beside {path.name}, so the env it was trained in (its "
+            f"observations and actions) is unknown: copy back the run.yaml that `magnav train` wrote beside it "
+            "(or an env.yaml holding the training env config)")
+    return learned_interface(path)
+
+
+def check_interface(path: Path, trained, config) -> None:
+    """``config`` must give the policy the action mapping and the observation layout it was trained with."""
+    from magnav_gym.config import to_dict
+
+    for part in ("action", "observation"):
+        want, have = getattr(trained, part), getattr(config, part)
+        if want != have:
+            raise UserInputError(f"{path} was trained with {part} = {to_dict(want)}, but the evaluation env has "
+                                 f"{part} = {to_dict(have)}: evaluate it with a --config that matches the env "
+                                 f"record beside it ({' or '.join(TRAINING_RECORDS)})")
+
+
+def trained_normalized(path: Path) -> bool | None:
+    """Whether the model was trained under ``VecNormalize`` observation statistics, from its training record
+    (``train.json`` / ``run.yaml`` of ``magnav train``, rl_zoo3's ``config.yml``); None if no record says."""
+    import json
+
+    import yaml
+
+    folder = path.parent
+    try:
+        if (folder / "train.json").is_file():
+            hp = json.loads((folder / "train.json").read_text()).get("hyperparameters") or {}
+            if "normalize" in hp:
+                return bool(hp["normalize"])
+        if (folder / "run.yaml").is_file():
+            hp = ((yaml.safe_load((folder / "run.yaml").read_text()) or {}).get("train") or {}).get(
+                "hyperparameters") or {}
+            if "normalize" in hp:
+                return bool(hp["normalize"])
+    except (OSError, ValueError, yaml.YAMLError, AttributeError):
+        return None
+    if _zoo_config(path).is_file():
+        from magnav_gym.experiments.benchmark import _zoo_hyperparams
+
+        norm = _zoo_hyperparams(_zoo_config(path)).get("normalize", False)
+        return norm not in (False, None, "False", "false")
+    return None
 
 
 def _with_statistics(model, path: Path, allow_pickle: bool) -> NormalizedPolicy:
     """The model with the observation statistics saved beside it: JSON, or (only with allow_pickle) a pickle."""
     norm = vecnormalize_path(path, ".json")
     if norm is not None:
-        stats, clip, eps = load_normalization(norm)
+        stats, clip, eps = load_normalization(norm, int(np.prod(model.observation_space.shape)))
         return NormalizedPolicy(model, stats, clip, eps)
     pkl = vecnormalize_path(path, ".pkl")
     if pkl is None:
+        if trained_normalized(path):
+            raise FileNotFoundError(
+                f"{path.parent / VECNORM_FILE} not found: {path.name} was trained under observation normalisation "
+                "(its training record says so), and without its statistics it would act on observations it never "
+                f"saw; copy back the {VECNORM_FILE} that `magnav train` wrote beside it")
         return NormalizedPolicy(model)
     if not allow_pickle:
         raise UnsafeFileError(f"{pkl} holds the observation statistics as a pickle, which can run code when "
