@@ -130,6 +130,10 @@ def _metrics_callback(eval_every: int, n_episodes: int, seed: int, env_cfg, outd
             self._curve = outdir / "curve.csv"
             self._rows = self._curve.read_text().splitlines()[1:] if self._curve.is_file() else []
 
+        def _on_training_start(self) -> None:  # a resumed run evaluates on the same grid as a fresh one
+            if eval_every:
+                self._next_eval = (self.num_timesteps // eval_every + 1) * eval_every
+
         def _on_step(self) -> bool:
             for info in self.locals.get("infos", ()):
                 for k in _INFO_SCALARS:
@@ -189,6 +193,9 @@ def _checkpoint_callback(every: int, folder: Path):
         def __init__(self):
             super().__init__()
             self._next = every
+
+        def _on_training_start(self) -> None:  # after a resume: the next multiple of ``every``, not every step
+            self._next = (self.num_timesteps // every + 1) * every
 
         def _on_step(self) -> bool:
             if self.num_timesteps >= self._next:
@@ -281,6 +288,18 @@ def _start_record(algo: str, hp: dict, env_cfg) -> dict:
             "magnav_gym": __version__}
 
 
+def differences(was, now, prefix: str = "") -> list[str]:
+    """The dotted keys where two records differ, each as ``key: <was> -> <now>``."""
+    if isinstance(was, dict) and isinstance(now, dict):
+        return [d for k in sorted(set(was) | set(now), key=str)
+                for d in differences(was.get(k, "<absent>"), now.get(k, "<absent>"), f"{prefix}{k}.")]
+    return [] if was == now else [f"{prefix.rstrip('.')}: {was!r} -> {now!r}"]
+
+
+def _named(diff: list[str], most: int = 3) -> str:
+    return "; ".join(diff[:most]) + (f"; and {len(diff) - most} more" if len(diff) > most else "")
+
+
 def _check_resume(outdir: Path, start: dict) -> None:
     f = outdir / "train_start.json"
     if not f.is_file():
@@ -292,7 +311,77 @@ def _check_resume(outdir: Path, start: dict) -> None:
         if was.get(key) != start[key]:
             how = f"pass the same {fix} as the first run (see {f})" if fix else \
                 f"resume with magnav-gym {was.get(key)}, or train again into another --out"
-            raise ConfigError(f"--resume: the {what} differs from the one {outdir} was started with: {how}")
+            raise ConfigError(f"--resume: the {what} differs from the one {outdir} was started with "
+                              f"({_named(differences(was.get(key), start[key], key + '.'))}): {how}")
+
+
+def resolve_run(algo: str, *, config=None, env_config=None, env_overrides: dict | None = None,
+                n_envs: int | None = None, timesteps: int | None = None, seed: int = 0) -> dict:
+    """What a run of ``train`` with these arguments trains: the algorithm's keyword arguments (``hp``), the
+    resolved env config, ``n_envs``, the ``total`` env steps, ``policy``, ``normalize``, ``lagrangian`` and the
+    ``start`` record (``train_start.json``: what a resumed run or another seed of a multi-seed run must share)."""
+    hp = load_hyperparams(algo, config)
+    env_kwargs = hp.pop("env_kwargs", None) or {}
+    if env_config is None:  # the recipe's own env (the one rl_zoo3 trains in too, through env_kwargs)
+        env_config = env_kwargs.get("config")
+        env_overrides = {**(env_kwargs.get("overrides") or {}), **(env_overrides or {})}
+    env_cfg = make_config(env_config, profile_name=env_kwargs.get("profile") if env_config is None else None,
+                          scenario_name=env_kwargs.get("scenario") if env_config is None else None,
+                          overrides=env_overrides or None)
+    n_envs = int(n_envs or hp.pop("n_envs", 1))
+    hp.pop("n_envs", None)
+    total = int(timesteps or hp.pop("n_timesteps", 100_000))
+    hp.pop("n_timesteps", None)
+    policy = hp.pop("policy", "MlpPolicy")
+    normalize = hp.pop("normalize", False)
+    lag_cfg = hp.pop("lagrangian", None)
+    start = _start_record(algo, {"policy": policy, "normalize": normalize, "n_envs": n_envs, "seed": seed, **hp,
+                                 **({"lagrangian": lag_cfg} if lag_cfg is not None else {})}, env_cfg)
+    return {"hp": hp, "env_cfg": env_cfg, "n_envs": n_envs, "total": total, "policy": policy,
+            "normalize": normalize, "lagrangian": lag_cfg, "start": start}
+
+
+def first_update(algo: str, hp: dict, n_envs: int) -> tuple[int, int, str]:
+    """(env steps after which the first gradient update is made, env steps collected per round, how) for the
+    algorithm's keyword arguments ``hp`` on ``n_envs`` envs. PPO collects rollouts of n_steps x n_envs steps and
+    updates after each; SAC and TQC collect train_freq vector steps per round and update after a round once
+    more than learning_starts steps are in (SB3's rule)."""
+    params = inspect.signature(_algos()[algo].__init__).parameters
+
+    def get(k):
+        return hp.get(k, params[k].default)
+
+    if "learning_starts" not in params:
+        chunk = int(get("n_steps")) * n_envs
+        return chunk, chunk, f"one rollout is n_steps {int(get('n_steps'))} x n_envs {n_envs} = {chunk} env steps"
+    tf = get("train_freq")
+    freq, unit = tuple(tf) if isinstance(tf, (list, tuple)) else (tf, "step")
+    starts = int(get("learning_starts"))
+    if unit != "step":
+        return starts + 1, 1, f"learning_starts is {starts}, then whole episodes"
+    chunk = int(freq) * n_envs
+    first = (starts // chunk + 1) * chunk
+    return first, chunk, (f"learning_starts is {starts} and updates come every train_freq {int(freq)} x n_envs "
+                          f"{n_envs} = {chunk} env steps")
+
+
+def _check_budget(algo: str, hp: dict, n_envs: int, total: int) -> None:
+    """A budget below one update would train nothing (PPO would round it up to a whole rollout)."""
+    first, _, how = first_update(algo, hp, n_envs)
+    if total < first:
+        raise ConfigError(f"--timesteps {total}: below one {algo.upper()} update ({how}, so the first update "
+                          f"comes after {first}); pass --timesteps {first} or more")
+
+
+def _steps_in_name(ck: Path) -> int:
+    return int(re.fullmatch(r"ckpt_(\d+)_steps", ck.stem).group(1))
+
+
+def _final_model(outdir: Path, normalize: bool) -> tuple[int, Path | None] | None:
+    """(env steps, statistics file) of a finished run's model.zip (train.json written after it), if whole."""
+    if not ((outdir / "train.json").is_file() and (outdir / "model.zip").is_file()):
+        return None
+    return _readable_checkpoint(outdir / "model.zip", normalize)
 
 
 def train(algo: str, *, timesteps: int | None = None, seed: int = 0, out: str | Path | None = None,
@@ -322,33 +411,30 @@ def train(algo: str, *, timesteps: int | None = None, seed: int = 0, out: str | 
 
     _check_args(timesteps, n_envs, checkpoint_every, eval_every, eval_episodes, threads)
     torch.set_num_threads(int(threads))  # small MLPs: one thread is faster than two here (benchmarked)
-    hp = load_hyperparams(algo, config)
-    env_kwargs = hp.pop("env_kwargs", None) or {}
-    if env_config is None:  # the recipe's own env (the one rl_zoo3 trains in too, through env_kwargs)
-        env_config = env_kwargs.get("config")
-        env_overrides = {**(env_kwargs.get("overrides") or {}), **(env_overrides or {})}
-    env_cfg = make_config(env_config, profile_name=env_kwargs.get("profile") if env_config is None else None,
-                          scenario_name=env_kwargs.get("scenario") if env_config is None else None,
-                          overrides=env_overrides or None)
-    n_envs = int(n_envs or hp.pop("n_envs", 1))
-    hp.pop("n_envs", None)
-    total = int(timesteps or hp.pop("n_timesteps", 100_000))
-    hp.pop("n_timesteps", None)
+    r = resolve_run(algo, config=config, env_config=env_config, env_overrides=env_overrides, n_envs=n_envs,
+                    timesteps=timesteps, seed=seed)
+    hp, env_cfg, n_envs, total, normalize, lag_cfg, start = (r["hp"], r["env_cfg"], r["n_envs"], r["total"],
+                                                              r["normalize"], r["lagrangian"], r["start"])
     _check_args(total, n_envs, checkpoint_every, eval_every, eval_episodes, threads)
-    policy = hp.pop("policy", "MlpPolicy")
-    policy_cls = policy_classes(algo).get(policy, policy)  # the record keeps the name; SB3 gets the class
-    normalize = hp.pop("normalize", False)
-    lag_cfg = hp.pop("lagrangian", None)
+    _check_budget(algo, hp, n_envs, total)
+    policy_cls = policy_classes(algo).get(r["policy"], r["policy"])  # the record keeps the name; SB3 the class
     outdir = (Path(out) if out else Path("runs") / "train" / f"{algo}-seed{seed}").resolve()
     ckdir = outdir / "checkpoints"
-    start = _start_record(algo, {"policy": policy, "normalize": normalize, "n_envs": n_envs, "seed": seed, **hp,
-                                 **({"lagrangian": lag_cfg} if lag_cfg is not None else {})}, env_cfg)
     ck = None
     if resume:
         if not outdir.is_dir():
             raise FileNotFoundError(f"--resume: {outdir} does not exist; train without --resume first")
         _check_resume(outdir, start)
-        for cand in checkpoints(ckdir):
+        final = _final_model(outdir, bool(normalize))
+        if final is not None and final[0] >= total:
+            if not quiet:
+                print(f"--resume: {outdir} is finished ({final[0]} env steps, --timesteps {total}): nothing to "
+                      "train, model.zip left as it is (pass a larger --timesteps to train it further)")
+            return outdir
+        newest = max((_steps_in_name(c) for c in checkpoints(ckdir)), default=-1)
+        if final is not None and final[0] > newest:  # the finished model is the newest state: train on from it
+            ck = outdir / "model.zip"
+        for cand in checkpoints(ckdir) if ck is None else ():
             ok = _readable_checkpoint(cand, bool(normalize))
             if ok is not None:
                 ck = cand
@@ -415,7 +501,8 @@ def train(algo: str, *, timesteps: int | None = None, seed: int = 0, out: str | 
     earlier = json.loads((outdir / "train.json").read_text()).get("runs", []) if (outdir / "train.json").is_file() \
         else []
     this = {"from_checkpoint": ck.name if ck is not None else None, "env_steps": steps, "wall_seconds": wall}
-    record = {"algo": algo, "seed": seed, "total_timesteps": int(model.num_timesteps), "n_envs": n_envs,
+    record = {"algo": algo, "seed": seed, "total_timesteps": int(model.num_timesteps), "timesteps": total,
+              "n_envs": n_envs,
               "wall_seconds_this_run": wall, "env_steps_per_s": steps / wall if wall > 0 else None,
               "hyperparameters": start["hyperparameters"], "resumed": ck is not None,
               "torch_threads": int(threads), "runs": earlier + [this]}
@@ -475,17 +562,72 @@ def parse_seeds(spec: str) -> list[int]:
     return out
 
 
+SEEDS_FILE = "train_seeds.json"  # what every seed of a multi-seed run shares (written before the first seed)
+
+
+def _seedless(start: dict) -> dict:
+    return {**start, "hyperparameters": {k: v for k, v in start["hyperparameters"].items() if k != "seed"}}
+
+
+def _check_seeds_folder(outdir: Path, algo: str, kwargs: dict) -> dict:
+    """The settings every seed of a multi-seed run into ``outdir`` shares, after checking that ``outdir`` is
+    empty or a multi-seed run of those settings: its ``train_seeds.json`` and every ``seed<k>/train_start.json``
+    must match, and a finished seed must have been trained for the same --timesteps."""
+    rk = {k: kwargs.get(k) for k in ("config", "env_config", "env_overrides", "n_envs", "timesteps")}
+    run = resolve_run(algo, seed=0, **rk)
+    _check_budget(algo, run["hp"], run["n_envs"], run["total"])
+    settings = json.loads(json.dumps({"algo": algo, "start": _seedless(run["start"]), "timesteps": run["total"]},
+                                     default=str))  # as it reads back from the files it is compared with
+    if not outdir.is_dir() or not any(outdir.iterdir()):
+        return settings
+    fix = "pass the settings of that run, or another --out"
+    marker = outdir / SEEDS_FILE
+    seeds = {int(m.group(1)): d for d in outdir.iterdir() if (m := re.fullmatch(r"seed(\d+)", d.name))
+             and (d / "train_start.json").is_file()}
+    if not (marker.is_file() or (outdir / "recipe.json").is_file() or seeds):
+        raise FileExistsError(f"--out {outdir} is not empty and is not a multi-seed run of `magnav train` (no "
+                              f"{SEEDS_FILE}, recipe.json or seed<k>/train_start.json): pass an empty or new --out")
+    if marker.is_file():
+        diff = differences(json.loads(marker.read_text()), settings)
+        if diff:
+            raise ConfigError(f"--out {outdir} is a multi-seed run of other settings ({_named(diff)}; see "
+                              f"{marker}): {fix}")
+    _, chunk, _ = first_update(algo, run["hp"], run["n_envs"])
+    for k, d in sorted(seeds.items()):
+        was = json.loads((d / "train_start.json").read_text())
+        diff = differences(_seedless(was), settings["start"])
+        if diff:
+            raise ConfigError(f"seed {k} in {d} was trained with other settings ({_named(diff)}): {fix}")
+        if (d / "model.zip").is_file() and (d / "train.json").is_file():
+            rec = json.loads((d / "train.json").read_text())
+            asked = rec.get("timesteps")
+            if asked is None:  # recorded since issue 26; before, the steps trained (whole rounds) tell
+                same = run["total"] <= int(rec["total_timesteps"]) < run["total"] + chunk
+            else:
+                same = int(asked) == run["total"]
+            if not same:
+                raise ConfigError(f"seed {k} in {d} was trained for {asked or rec['total_timesteps']} env steps, "
+                                  f"not --timesteps {run['total']}: {fix}")
+    return settings
+
+
 def train_seeds(algo: str, seeds: list[int], *, out: str | Path | None = None, quiet: bool = False,
                 backend=None, **kwargs) -> Path:
     """Train one run per seed into ``out/seed<k>/`` (same config, seeds from ``parse_seeds``) and write
     ``out/recipe.json`` (algorithm, seeds, config files, wall time per seed). A seed whose folder already
-    holds a finished model is kept (so an interrupted multi-seed run continues where it stopped).
+    holds a finished model is kept (so an interrupted multi-seed run continues where it stopped), but only
+    when it was trained with the same settings: a non-empty ``out`` that is not a multi-seed run of the same
+    algorithm, hyperparameters, env config, magnav-gym version and --timesteps is refused before anything
+    is trained or written (``_check_seeds_folder``).
 
     ``backend`` (``experiments.execution``): with Ray, each seed is a task that trains on a worker (in the
     worker's temporary folder) and returns the run's files, which this process writes into ``out``; the
     configs travel as data, so workers need only the installed package."""
     outdir = (Path(out) if out else Path("runs") / "train" / f"{algo}-seeds").resolve()
-    outdir.mkdir(parents=True, exist_ok=True)
+    settings = _check_seeds_folder(outdir, algo, kwargs)
+    _check_writable(outdir)
+    if not (outdir / SEEDS_FILE).is_file():
+        atomic_write_text(outdir / SEEDS_FILE, json.dumps(settings, indent=2, default=str))
     todo = [s for s in seeds if not ((outdir / f"seed{s}" / "model.zip").is_file()
                                      and (outdir / f"seed{s}" / "train.json").is_file())]
     if not quiet:

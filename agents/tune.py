@@ -96,6 +96,29 @@ def _trial(config: dict, algo: str, base: dict, timesteps: int, eval_every: int,
                                                "mc_Er": row["mc_Er"], "mc_NMax": row["mc_NMax"]}))
 
 
+SCHEDULE_KEYS = ("n_steps", "n_envs", "learning_starts", "train_freq")  # what sets when the first update comes
+
+
+def _check_first_update(algo: str, base: dict, space: dict, eval_every: int, n_envs: int | None) -> None:
+    """Every reported score must come after the trial's first update: a score of the untrained policy is the
+    same for every trial (same seed, same initial network), so it would rank nothing. Checked for the
+    largest values the search space can draw."""
+    from .train import first_update
+
+    hp = dict(base.get(ENV_ID) or {})
+    for k in SCHEDULE_KEYS:
+        d = space.get(k)
+        if d is not None:
+            hp[k] = max(d["values"]) if d["type"] == "choice" else d["high"]
+    first, _, how = first_update(algo, hp, int(n_envs or hp.get("n_envs", 1)))
+    if eval_every <= first:
+        searched = [k for k in SCHEDULE_KEYS if k in space]
+        where = f" at the search space's largest {', '.join(searched)}" if searched else ""
+        raise UserInputError(f"--eval-every {eval_every}: a trial would be scored before its first update "
+                             f"({how}{where}, so the first update comes after {first} env steps); pass "
+                             f"--eval-every above {first} (and --timesteps at least that)")
+
+
 def tune_hyperparameters(algo: str, *, space: str | Path | None = None, trials: int = 8,
                          timesteps: int = 200_000, eval_every: int = 50_000, grace: int = 2,
                          n_envs: int | None = None, out: str | Path | None = None, address: str | None = None,
@@ -105,6 +128,8 @@ def tune_hyperparameters(algo: str, *, space: str | Path | None = None, trials: 
     if not 1 <= trials <= 10_000 or not 100 <= eval_every <= timesteps <= 10**10:
         raise UserInputError(f"--trials {trials} (1..10000), --eval-every {eval_every} and --timesteps {timesteps}: "
                              "need 100 <= eval-every <= timesteps")
+    base, sp = load_space(space or f"configs/tune/{algo}.yaml")
+    _check_first_update(algo, base, sp, eval_every, n_envs)
     try:
         import ray
         from ray import tune
@@ -112,7 +137,6 @@ def tune_hyperparameters(algo: str, *, space: str | Path | None = None, trials: 
         from ray.tune.search.optuna import OptunaSearch
     except ImportError:
         raise UserInputError("magnav tune needs Ray Tune and Optuna: pip install 'magnav-gym[ray]'") from None
-    base, sp = load_space(space or f"configs/tune/{algo}.yaml")
     outdir = output_dir(out, f"tune-{algo}").resolve()
     outdir.mkdir(parents=True, exist_ok=True)
     from magnav_gym.experiments.execution import RayBackend
