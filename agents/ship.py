@@ -12,19 +12,21 @@ benchmark (7) use, scored by the mean reward per step without the action-rate te
 -w_e (Er / e_s)^2 - w_N (N_rms / N_s)^2 with the recipe's weights (whatever its tracking power); the seed
 with the median score is the shipped one (what ``--policy NAME`` loads). ``recipe.json`` records every seed,
 its score and the choice. A folder that already holds a shipped recipe is replaced only with ``--replace``;
-every seed is checked and scored before anything is written.
+a non-empty folder without one is refused; every seed is checked and scored before anything is written.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import shutil
 import sys
 from pathlib import Path
 
 import numpy as np
 import yaml
+
+from magnav_gym.fileio import atomic_write_bytes, atomic_write_text
+from magnav_gym.params import UserInputError
 
 SELECTION_SEED = 2024
 SELECTION_EPISODES = 100
@@ -54,7 +56,9 @@ def ship(run_dir: str | Path, name: str, dest: str | Path | None = None, suite: 
          replace: bool = False) -> Path:
     """Copy the seeds of ``run_dir`` to ``dest`` (default ``agents/policies/NAME``) and choose the shipped one.
     A destination that already holds a shipped recipe is replaced only with ``replace=True``; its seeds that
-    the new recipe lacks are removed then, so the folder never mixes two recipes."""
+    the new recipe lacks are removed then (the files ship writes there; a folder left empty too), so the
+    folder never mixes two recipes. A non-empty destination without recipe.json was not written by ship and
+    is refused, with or without ``replace``: nothing there is deleted or overwritten."""
     if suite not in SUITES:
         raise ValueError(f"suite {suite!r}: one of {SUITES}")
     run = Path(run_dir)
@@ -62,9 +66,13 @@ def ship(run_dir: str | Path, name: str, dest: str | Path | None = None, suite: 
         raise FileNotFoundError(f"{run / 'recipe.json'} not found: run `magnav train --seeds ... --out {run}` first")
     rec = json.loads((run / "recipe.json").read_text())
     root = Path(dest) if dest else Path(__file__).resolve().parent / "policies" / name
-    if (root / "recipe.json").is_file() and not replace:
-        raise FileExistsError(f"{root} already holds a shipped recipe: pass --replace to replace it "
-                              "(the git history keeps the old one), or --dest for a new folder")
+    if (root / "recipe.json").is_file():
+        if not replace:
+            raise FileExistsError(f"{root} already holds a shipped recipe: pass --replace to replace it "
+                                  "(the git history keeps the old one), or --dest for a new folder")
+    elif root.exists() and (not root.is_dir() or any(root.iterdir())):
+        raise FileExistsError(f"{root} is not empty and holds no shipped recipe (no recipe.json), so what is in it "
+                              "was not written by ship: pass a new or empty --dest (nothing there is replaced)")
     # Check and score every seed before anything is written, so a missing file or a model that does not
     # load leaves the destination as it was.
     scores = {}
@@ -76,18 +84,21 @@ def ship(run_dir: str | Path, name: str, dest: str | Path | None = None, suite: 
         scores[s] = selection_score(src / "model.zip")
         print(f"seed {s}: selection score {scores[s]:.4f}")
     keep = {f"seed{s}" for s in rec["seeds"]}
-    for old in (root / "seeds").glob("seed*"):  # the replaced recipe's seeds that this one lacks
-        if old.name not in keep:
-            shutil.rmtree(old)
+    for folder in (root / "seeds").glob("seed*"):  # the replaced recipe's seeds that this one lacks
+        if folder.name in keep or not folder.is_dir():
+            continue
+        for f in FILES + OPTIONAL_FILES + ("env.yaml",):  # the files ship writes; anything else stays
+            (folder / f).unlink(missing_ok=True)
+        if not any(folder.iterdir()):
+            folder.rmdir()
     for s in rec["seeds"]:
         src = run / f"seed{s}"
         dst = root / "seeds" / f"seed{s}"
-        dst.mkdir(parents=True, exist_ok=True)
         for f in FILES + tuple(f for f in OPTIONAL_FILES if (src / f).is_file()):
-            shutil.copy2(src / f, dst / f)
+            atomic_write_bytes(dst / f, (src / f).read_bytes())
         cfg = yaml.safe_load((src / "run.yaml").read_text())["config"]
-        (dst / "env.yaml").write_text("# The resolved env this seed was trained in (magnav train wrote it to "
-                                      "run.yaml).\n" + yaml.safe_dump(cfg, sort_keys=False))
+        atomic_write_text(dst / "env.yaml", "# The resolved env this seed was trained in (magnav train wrote it "
+                          "to run.yaml).\n" + yaml.safe_dump(cfg, sort_keys=False))
     order = sorted(scores, key=lambda k: scores[k])
     median = order[(len(order) - 1) // 2]  # the lower median for an even count
     out = {"name": name, "algo": rec["algo"], "seeds": rec["seeds"], "shipped_seed": median, "suite": suite,
@@ -96,7 +107,7 @@ def ship(run_dir: str | Path, name: str, dest: str | Path | None = None, suite: 
                          "scores": {str(k): v for k, v in scores.items()}},
            "training": {k: _relative(rec.get(k)) for k in ("config", "env_config", "timesteps",
                                                             "wall_seconds_per_seed")}}
-    (root / "recipe.json").write_text(json.dumps(out, indent=2) + "\n")
+    atomic_write_text(root / "recipe.json", json.dumps(out, indent=2) + "\n")
     print(f"shipped {name}: median seed {median} -> {root}")
     return root
 
@@ -125,7 +136,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     try:
         ship(args.run_dir, args.name, args.dest, args.suite, replace=args.replace)
-    except (FileExistsError, FileNotFoundError) as e:
+    except (FileExistsError, FileNotFoundError, UserInputError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     return 0
