@@ -495,31 +495,21 @@ def test_lumen_kernels_stay_in_bounds_under_numba_boundscheck(tmp_path):
 
 
 def test_kept_cell_equals_a_fresh_lookup(small_table):
-    """A kernel that keeps the table's cell across calls (lumen_table_world_cached, as plant substeps will)
-    gets what a fresh lookup gives, along a walk that crosses many cells, both mirror planes (v = 0,
-    theta = 0), the tilt's period, and the table's edge into the exact force."""
-    import numba as nb
-
-    from magnav_gym.physics.lumen_table import LUMEN_NO_CELL, lumen_table_world, lumen_table_world_cached
-
-    @nb.njit
-    def walk(data, meta, path):
-        cell = LUMEN_NO_CELL
-        kept = np.empty((path.shape[0], 3))
-        fresh = np.empty((path.shape[0], 3))
-        reloads = 0
-        for k in range(path.shape[0]):
-            dx, dy, psi, theta = path[k, 0], path[k, 1], path[k, 2], path[k, 3]
-            gx, gy, gz, new = lumen_table_world_cached(data, meta, cell, dx, dy, psi, theta)
-            reloads += new[0] != cell[0] or new[1] != cell[1] or new[2] != cell[2]
-            cell = new
-            kept[k, 0], kept[k, 1], kept[k, 2] = gx, gy, gz
-            fresh[k, 0], fresh[k, 1], fresh[k, 2] = lumen_table_world(data, meta, dx, dy, psi, theta)
-        return kept, fresh, reloads
-
+    """A kernel that keeps the table's cell across calls (lumen_table_world_cached, as plant substeps will;
+    ``LumenForceTable.force`` does so along its points) gets what a fresh lookup gives, along a walk that
+    crosses many cells, both mirror planes (v = 0, theta = 0), the tilt's period, and the table's edge into
+    the exact force."""
+    tab = small_table
     s = np.linspace(0.0, 1.0, 20001)
-    path = np.stack([0.02 * np.sin(2 * math.pi * s), 0.006 * np.sin(6 * math.pi * s), 1.5 * s,
-                     -2.0 + 5.0 * s], axis=1)  # |dx| reaches 20 mm > R = 15 mm: the exact force there
-    kept, fresh, reloads = walk(small_table.data, small_table.meta, path)
+    poses = np.stack([np.full_like(s, 0.01), np.full_like(s, -0.02), 1.5 * s, -2.0 + 5.0 * s], axis=1)
+    xy = poses[:, :2] + np.stack([0.02 * np.sin(2 * math.pi * s), 0.006 * np.sin(6 * math.pi * s)], axis=1)
+    kept = np.empty((len(s), 3))  # |dx| reaches 20 mm > R = 15 mm: the exact force there
+    pts = np.column_stack([xy, np.full(len(s), Z_MO)])
+    loads = lumen_table._world_many(tab.data, tab.meta, pts, poses, kept)
+    c, sn = np.cos(poses[:, 2]), np.sin(poses[:, 2])
+    d = xy - poses[:, :2]
+    G = tab.lookup(c * d[:, 0] + sn * d[:, 1], c * d[:, 1] - sn * d[:, 0], poses[:, 3])  # fresh, yaw frame
+    fresh = np.stack([c * G[:, 0] - sn * G[:, 1], sn * G[:, 0] + c * G[:, 1], G[:, 2]], axis=1)
     np.testing.assert_allclose(kept, fresh, rtol=0, atol=1e-12 * np.abs(fresh).max())
-    assert 100 < reloads < len(s) / 4  # the cell is kept, and it is reloaded where it must be
+    np.testing.assert_allclose(tab.force(xy, poses), kept * P.force_constant, rtol=1e-15, atol=0)
+    assert 100 < loads < len(s) / 4  # the cell is kept, and it is reloaded where it must be

@@ -173,11 +173,18 @@ def _lookup_many(data, meta, u, v, theta, out):
 
 @nb.njit(cache=True)
 def _world_many(data, meta, points, poses, out):
+    """World-frame G at each point, keeping the cell from one point to the next (a trajectory reloads it
+    only on leaving it); returns the number of cell loads."""
     one = poses.shape[0] == 1
+    cell = LUMEN_NO_CELL
+    loads = 0
     for i in range(points.shape[0]):
         k = 0 if one else i
-        out[i, 0], out[i, 1], out[i, 2] = lumen_table_world(data, meta, points[i, 0] - poses[k, 0],
-                                                            points[i, 1] - poses[k, 1], poses[k, 2], poses[k, 3])
+        out[i, 0], out[i, 1], out[i, 2], new = lumen_table_world_cached(
+            data, meta, cell, points[i, 0] - poses[k, 0], points[i, 1] - poses[k, 1], poses[k, 2], poses[k, 3])
+        loads += new[0] != cell[0] or new[1] != cell[1] or new[2] != cell[2]
+        cell = new
+    return loads
 
 
 @dataclass(frozen=True, eq=False)
@@ -215,7 +222,7 @@ class LumenForceTable:
     def force(self, xy, pose) -> np.ndarray:
         """Magnetic force (N, world frame, (n, 3)) on the MO on the floor at world (x, y) (m, (n, 2)) from the
         magnet at pose (x_m, y_m, psi, theta), one (4,) or one per point (n, 4): ``lumen_force`` through
-        the table."""
+        the table. Consecutive points share the table cell while they stay in it (as along a trajectory)."""
         xy = np.asarray(xy)
         if xy.ndim != 2 or xy.shape[1] != 2:
             raise UserInputError(f"xy must have shape (n, 2) (the MO's world x, y on the floor, m), got "
