@@ -513,3 +513,15 @@ def test_kept_cell_equals_a_fresh_lookup(small_table):
     np.testing.assert_allclose(kept, fresh, rtol=0, atol=1e-12 * np.abs(fresh).max())
     np.testing.assert_allclose(tab.force(xy, poses), kept * P.force_constant, rtol=1e-15, atol=0)
     assert 100 < loads < len(s) / 4  # the cell is kept, and it is reloaded where it must be
+
+
+def test_lateral_pull_spot_values():
+    """docs/model.md §3.2: the MO at y = 0, the magnet centre 10 mm to +y (theta = 0): F_y = +0.59 uN toward
+    it and F_z = -1.21 uN; the same with the magnet turned a quarter or a half (the cube's symmetries), and
+    mirrored with the magnet 10 mm to -y."""
+    F = lumen_force([[0.0, 0.0, Z_MO]] * 4, [[0.0, 0.01, 0.0, 0.0], [0.0, 0.01, math.pi / 2, 0.0],
+                                            [0.0, 0.01, -math.pi, 0.0], [0.0, -0.01, 0.0, 0.0]], P)
+    np.testing.assert_allclose(F[:3, 1], 0.59e-6, rtol=0, atol=0.006e-6)
+    np.testing.assert_allclose(F[:, 2], -1.21e-6, rtol=0, atol=0.006e-6)
+    np.testing.assert_allclose(F[3, 1], -0.59e-6, rtol=0, atol=0.006e-6)
+    np.testing.assert_allclose(F[:, 0], 0.0, rtol=0, atol=1e-12 * np.abs(F).max())
