@@ -525,3 +525,24 @@ def test_lateral_pull_spot_values():
     np.testing.assert_allclose(F[:, 2], -1.21e-6, rtol=0, atol=0.006e-6)
     np.testing.assert_allclose(F[3, 1], -0.59e-6, rtol=0, atol=0.006e-6)
     np.testing.assert_allclose(F[:, 0], 0.0, rtol=0, atol=1e-12 * np.abs(F).max())
+
+
+def test_table_force_is_yaw_equivariant(small_table):
+    """The table works in the magnet's yaw frame, so turning the MO, the magnet and its yaw together about z
+    turns the table force too (to round-off: the yaw-frame offsets agree to ~1e-17 m), as the 2-D plant's
+    rotated-scene test (issue 23 item 9) will need of the table path."""
+    tab = small_table
+    rng = np.random.default_rng(15)
+    n = 2000
+    poses = _random_poses(rng, n)
+    xy = _floor_points(rng, n, poses, 0.018)  # partly beyond R = 15 mm: the exact force there
+    F = tab.force(xy, poses)
+    for alpha in (0.4, -2.2, math.pi / 2):
+        c, s = math.cos(alpha), math.sin(alpha)
+        Q = np.array([[c, -s], [s, c]])
+        poses_q = poses.copy()
+        poses_q[:, :2] = poses[:, :2] @ Q.T
+        poses_q[:, 2] += alpha
+        Fq = tab.force(xy @ Q.T, poses_q)
+        turned = np.column_stack([F[:, :2] @ Q.T, F[:, 2]])
+        assert np.abs(Fq - turned).max() <= 1e-12 * np.abs(F).max()
