@@ -284,6 +284,17 @@ def test_checkpoints_keep_their_spacing_after_a_resume(tiny, tmp_path):
 
 
 @pytest.mark.slow
+def test_evaluations_keep_their_spacing_after_a_resume(tiny, tmp_path):
+    d, kw = tiny
+    run = _copy(d / "seeds" / "seed0", tmp_path / "r")
+    (run / "model.zip").unlink()
+    T.train("ppo", out=run, resume=True, quiet=True, **{**kw, "timesteps": 512, "eval_every": 128},
+            eval_episodes=1)
+    rows = (run / "curve.csv").read_text().splitlines()[1:]
+    assert [int(float(r.split(",")[0])) for r in rows] == [384, 512]
+
+
+@pytest.mark.slow
 def test_a_trained_run_without_its_run_yaml_is_not_evaluated_in_the_default_env(tiny, tmp_path):
     """The tiny PPO was trained in MagNav-v0's default interface, so the default env fits its shapes: only the
     missing record can stop a silent evaluation."""
