@@ -155,6 +155,21 @@ def test_constructor_overrides_are_checked():
     assert pol.n_star.shape == (2,)
 
 
+@pytest.mark.parametrize("name", ["mode2-paper", "mode3-paper"])
+def test_per_env_gains_equal_separate_runs(name):
+    """One R_x gain per env (as a sweep or a calibration would batch candidates) gives each env the run it
+    gets with that gain alone."""
+    from magnav_gym.experiments.rollout import rollout, trial_seeds
+
+    cfg, seeds = {"scenario": {"horizon": 1.0}}, trial_seeds(8, 2)
+    k_p = np.array([2.4e-5, 4e-5])
+    both = rollout(make_policy(name, cfg, k_p=k_p, k_i=np.array([2e-5, 5e-5])), cfg, seeds).metrics["Er"]
+    alone = [rollout(make_policy(name, cfg, k_p=k_p[i], k_i=[2e-5, 5e-5][i]), cfg, seeds[i:i + 1]).metrics["Er"][0]
+             for i in range(2)]
+    np.testing.assert_array_equal(both, alone)
+    assert both[0] != both[1]
+
+
 @pytest.mark.parametrize("name", PAPER)
 def test_preset_names_resolve_wherever_a_controller_is_named(name):
     from magnav_gym.experiments.evaluate import evaluate, load_policy

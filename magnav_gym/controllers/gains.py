@@ -161,7 +161,8 @@ def load_preset(name: str) -> Gains:
 
 
 def with_overrides(gains: Gains, overrides: dict, who: str) -> Gains:
-    """``gains`` with some fields replaced (constructor keyword arguments; arrays allowed for sweeps)."""
+    """``gains`` with some fields replaced (constructor keyword arguments). One value per env, as arrays of
+    the batch's length, works for k_p, k_i, k_d, k_f and n_star (sweeps, calibration candidates)."""
     if not overrides:
         return gains
     names = [f.name for f in dataclasses.fields(gains)]
