@@ -106,6 +106,7 @@ def test_shipped_gains_found_from_any_folder(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     G.load_preset.cache_clear()
     assert make_policy("mode2-paper").gains.n_target == 1.9e-6
+    assert policy_from_file("configs/controllers/mode3_paper.yaml").gains == G.load_preset("mode3-paper")
 
 
 def _write(tmp_path, text):
