@@ -15,10 +15,12 @@ __version__ = "0.2.0"
 
 def code_version() -> str:
     """The package version plus a hash of the sources that decide numerical results (physics, env core,
-    references, parameters, controllers, metrics): stored with cached results, so that results computed by
-    other code are recomputed instead of mixed in."""
+    references, parameters, controllers and their gains files, metrics): stored with cached results, so that
+    results computed by other code are recomputed instead of mixed in."""
     import hashlib
     from pathlib import Path
+
+    from .config import config_root
 
     root = Path(__file__).resolve().parent
     h = hashlib.sha1()
@@ -27,6 +29,9 @@ def code_version() -> str:
                        *(f"controllers/{p.name}" for p in (root / "controllers").glob("*.py"))]):
         h.update(rel.encode())
         h.update((root / rel).read_bytes())
+    for p in sorted((config_root() / "controllers").glob("*.yaml")):  # the scripted controllers' gains
+        h.update(p.name.encode())
+        h.update(p.read_bytes())
     return f"{__version__}+{h.hexdigest()[:12]}"
 
 register_envs()

@@ -227,3 +227,19 @@ def test_nmax_late_in_the_env_episode_metrics():
     m = info["metrics"]
     assert set(metrics.KEYS) <= set(m)
     assert 0 < m["NMax_late"] <= m["NMax"]
+
+
+def test_a_gains_file_is_part_of_the_code_version(tmp_path, monkeypatch):
+    """Cached results (reproduce's chunks, --resume) are keyed by code_version: editing a controller's
+    gains file must invalidate them as editing its code does."""
+    import shutil
+
+    import magnav_gym
+    import magnav_gym.config as C
+
+    shutil.copytree(config_root() / "controllers", tmp_path / "controllers")
+    monkeypatch.setattr(C, "config_root", lambda: tmp_path)
+    before = magnav_gym.code_version()
+    f = tmp_path / "controllers" / "mode3_paper.yaml"
+    f.write_text(f.read_text().replace("k_p: 2.4e-5", "k_p: 2.5e-5"))
+    assert magnav_gym.code_version() != before
