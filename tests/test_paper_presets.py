@@ -152,6 +152,8 @@ def test_constructor_overrides_are_checked():
         make_policy("mode2-paper", k_i=-1.0)
     with pytest.raises(UserInputError, match="gains of a mode2 controller"):
         Mode3(gains=G.load_preset("mode2-paper"))
+    with pytest.raises(UserInputError, match="by keyword"):
+        Mode3(None, 1.1e-6)  # the old positional n_star
     pol = make_policy("mode3-paper", n_star=np.array([0.9e-6, 1.2e-6]))  # one N* per env, as the sweeps pass
     assert pol.n_star.shape == (2,)
 

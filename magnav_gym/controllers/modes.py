@@ -58,7 +58,9 @@ class ScriptedPolicy:
         self.name = name or type(self).name
         g = load_preset(name if name in PRESETS else self.kind) if gains is None else gains
         if not isinstance(g, GAIN_TYPES[self.kind]):
-            raise UserInputError(f"{self.name}: gains of a {kind_of(g)} controller given to {type(self).__name__}")
+            what = f"gains of a {kind_of(g)} controller" if type(g) in GAIN_TYPES.values() else repr(g)
+            raise UserInputError(f"{self.name}: {what} given to {type(self).__name__}, which takes a "
+                                 f"{GAIN_TYPES[self.kind].__name__} (override single gains by keyword)")
         self.gains = with_overrides(g, overrides, self.name)
         self.config = make_config(config)
         p = self.config.plant
