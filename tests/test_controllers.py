@@ -189,6 +189,15 @@ def test_sb3_zip_policy_through_the_evaluator(tmp_path):
     model.learn(64)
     path = tmp_path / "tiny.zip"
     model.save(path)
-    res = evaluate(str(path), episodes=2, seed=1, out=str(tmp_path / "ev"), overrides={"scenario.horizon": 0.5},
-                   progress=False, quiet=True)
-    assert res["summary"]["Er"]["n"] == 2 and (tmp_path / "ev" / "trials.csv").is_file()
+    # a zip alone does not say which env (observations, actions) it was trained in: refused, naming the fix
+    with pytest.raises(FileNotFoundError, match="env.yaml or run.yaml"):
+        evaluate(str(path), episodes=2, seed=1, out=str(tmp_path / "ev0"), progress=False, quiet=True)
+    import yaml
+
+    from magnav_gym.config import make_config, to_dict
+
+    (tmp_path / "env.yaml").write_text(yaml.safe_dump(to_dict(make_config(overrides={"scenario.horizon": 0.5}))))
+    res = evaluate(str(path), episodes=2, seed=1, out=str(tmp_path / "ev"), progress=False, quiet=True)
+    er = res["summary"]["Er"]
+    assert er["n"] == 2 and 0 < er["mean"] < 0.1 and (tmp_path / "ev" / "trials.csv").is_file()
+    assert res["summary"]["T"]["mean"] == pytest.approx(0.5)  # the env of its record, not the default 12 s
