@@ -115,8 +115,8 @@ class Mode3Gains(ForceLoopGains):
         super().__post_init__()
         _check(self, ">0", "n_star", "n_max")
         _check(self, ">=0", "w_n", "w_theta", "w_x")
-        if np.any(np.asarray(self.n_star, dtype=float) >= self.n_max):
-            raise ParameterError(f"n_star = {self.n_star!r} must be below n_max = {self.n_max!r}")
+        if np.any(np.asarray(self.n_star, dtype=float) > self.n_max):  # N* = N_max: the top of the Figure-9 grid
+            raise ParameterError(f"n_star = {self.n_star!r}: must be at or below n_max = {self.n_max!r}")
 
 
 GAIN_TYPES = {"mode1": Mode1Gains, "mode2": Mode2Gains, "mode3": Mode3Gains}

@@ -203,7 +203,8 @@ def learned_interface(model_path: Path) -> EnvConfig:
         return make_config(kw.get("config"), profile_name=kw.get("profile"), scenario_name=kw.get("scenario"),
                            overrides=kw.get("overrides"))
     raise FileNotFoundError(f"{folder}: no env.yaml or run.yaml beside {Path(model_path).name}: the env the "
-                            "policy was trained in is unknown; pass it with --config")
+                            "policy was trained in is unknown; put the env.yaml it was trained with beside it (magnav evaluate "
+                            "also takes it as --config)")
 
 
 def _zoo_hyperparams(path: Path) -> dict:
