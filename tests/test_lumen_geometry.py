@@ -225,6 +225,10 @@ def test_shipped_example_lumens_load():
         kinds.add(len(lu.branches))
         lu.arrays()
     assert {0, 1} <= kinds
+    arc = G.load_lumen(CONFIGS / "arc.yaml").curves[0]  # a quarter circle of R = 30 mm
+    s, _, _, k = arc.uniform(2.5e-4)
+    assert abs(arc.length - 0.015 * math.pi) < 1e-6
+    assert np.allclose(k[(s > 0.1 * arc.length) & (s < 0.9 * arc.length)] * 0.03, 1.0, atol=2.5e-3)
     assert G.load_lumen("configs/lumens/y_junction.yaml").target != "main"
 
 

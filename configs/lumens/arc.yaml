@@ -1,19 +1,19 @@
-# A quarter-turn arc of radius 30 mm, 4 mm wide (metres throughout). The spline passes through the points;
-# points every 7.5 degrees keep its curvature within 0.1 % of 1/R away from the ends.
+# A quarter-turn arc of radius 30 mm centred on (-40, 10) mm, 4 mm wide (metres throughout). The spline passes
+# through the points; points every 7.5 degrees keep its curvature within 0.25 % of 1/R away from the ends (measured 0.21 %).
 lumen:
   width: 4.0e-3
   centerline:
-    - [-0.0400, -0.0200]
-    - [-0.0361, -0.0198]
-    - [-0.0322, -0.0190]
-    - [-0.0285, -0.0177]
-    - [-0.0250, -0.0160]
-    - [-0.0218, -0.0138]
-    - [-0.0188, -0.0112]
-    - [-0.0162, -0.0082]
-    - [-0.0140, -0.0050]
-    - [-0.0123, -0.0015]
-    - [-0.0110, 0.0022]
-    - [-0.0102, 0.0061]
-    - [-0.0100, 0.0100]
+    - [-0.040000000, -0.020000000]
+    - [-0.036084214, -0.019743346]
+    - [-0.032235429, -0.018977775]
+    - [-0.028519497, -0.017716386]
+    - [-0.025000000, -0.015980762]
+    - [-0.021737157, -0.013800600]
+    - [-0.018786797, -0.011213203]
+    - [-0.016199400, -0.008262843]
+    - [-0.014019238, -0.005000000]
+    - [-0.012283614, -0.001480503]
+    - [-0.011022225, 0.002235429]
+    - [-0.010256654, 0.006084214]
+    - [-0.010000000, 0.010000000]
   target: main

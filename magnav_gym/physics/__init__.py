@@ -9,6 +9,7 @@ from .drive import motor_steady_speed
 from .field import field_H
 from .forces import ForceTable, force_table, magnetic_force
 from .lumen_field import lumen_field_H, lumen_force
+from .lumen_geometry import Lumen, draw_lumen, load_lumen  # noqa: F401 - issue 23's lumens (§7.6)
 from .plant import (DIAG_FIELDS, PARAM_FIELDS, REFERENCE_FIELDS, STATE_FIELDS, initial_state, pack_batch,
                     pack_params, plant_step, reference_array)
 

@@ -687,6 +687,9 @@ class _Family:
                                       "would not fit the travel)")
     extent: float = _f(0.055, "m", "walls stay within +-extent in x and y (the travel is +-60 mm)")
 
+    def __post_init__(self) -> None:
+        self.validate()
+
     def _check_common(self) -> None:
         from ..scenarios import _range
 
