@@ -347,7 +347,7 @@ def test_path_point_and_reference_point_kernels():
         s = np.linspace(-0.001, a.target_length + 0.001, 777)
         exact_p, exact_t, _ = lu.target_point(s)
         got = np.array([G.path_point(a.target_points, a.target_tangents, a.target_ds, v) for v in s])
-        assert np.abs(got[:, :2] - exact_p).max() < tol  # the chords at ds = 0.25 mm (and the splines meeting at the junction)
+        assert np.abs(got[:, :2] - exact_p).max() < tol  # the chords at ds = 0.25 mm, the junction
         if tol < 1e-5:  # the two splines' tangents at the junction differ by 9e-3 rad here
             away = np.abs(s - lu.junctions[0]) > 1e-3
             assert np.abs(got[away, 2:] - exact_t[away]).max() < 1e-3

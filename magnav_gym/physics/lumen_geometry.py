@@ -482,7 +482,7 @@ def _segment(points, i, px, py):
 @nb.njit(cache=True)
 def _path_of(path_start, i):
     for k in range(path_start.shape[0] - 1):
-        if i < path_start[k + 1] - 1:
+        if i < path_start[k + 1]:  # a path's last row counts as its last segment
             return k
     return path_start.shape[0] - 2
 
@@ -500,7 +500,7 @@ def _scan(points, lo, hi, px, py, best, bi, bu, bc):
 def lumen_closest(points, s, path_start, junction_center, junction_radius, junction_window, half_width,
                   px, py, prev):
     """Nearest point of the lumen's centrelines to (px, py): (s, d, segment, d_left, d_right); module docstring.
-    ``prev`` is the previous call's segment (-1: none, search everything)."""
+    ``prev`` is the previous call's segment, or any row of the path to start on (-1: none, search everything)."""
     best, bi, bu, bc = np.inf, -1, 0.0, 0.0
     n_seg_end = path_start[path_start.shape[0] - 1] - 2
     if 0 <= prev <= n_seg_end:
