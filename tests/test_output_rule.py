@@ -412,3 +412,33 @@ def test_a_resumed_folder_is_never_cleaned_up(tmp_path):
         raise RuntimeError
     assert (d / MARKER).is_file()
     np.testing.assert_equal(read_output_record(d)["settings"], {})
+
+
+@pytest.mark.slow
+def test_r10_the_table4_stage_keeps_its_finished_runs(tmp_path, monkeypatch):
+    from magnav_gym.experiments import reproduce as R
+    from magnav_gym.experiments import units
+    from magnav_gym.experiments.results import ResultsDir
+
+    real, calls = units.rollout_unit, []
+
+    def counted(u):
+        calls.append(u["mode"])
+        if len(calls) > 1 and stop:
+            raise KeyboardInterrupt("stopped (test)")
+        return real(u)
+
+    monkeypatch.setattr(units, "rollout_unit", counted)
+    run = ResultsDir(tmp_path / "rep")
+    stop = True
+    with pytest.raises(KeyboardInterrupt):
+        R._table4(run, False, None)
+    assert [p.name for p in (run.path / "table4").glob("*.npz")] == ["mode1.npz"]
+    calls.clear()
+    stop = False
+    t4 = R._table4(run, False, None)
+    assert calls == ["mode2", "mode3"] and set(t4["metrics"]) == set(R.MODES)
+    calls.clear()
+    again = R._table4(ResultsDir(tmp_path / "fresh"), False, None)
+    assert again["metrics"] == t4["metrics"]  # the kept run is the run
+    np.testing.assert_array_equal(again["traces"]["mode1"]["x"], t4["traces"]["mode1"]["x"])
