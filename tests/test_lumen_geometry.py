@@ -118,6 +118,17 @@ def test_kernel_arrays_format():
     assert a.target_length == pytest.approx(lu.junctions[0] + lu.curves[1].length)
     with pytest.raises(ParameterError, match="ds_max"):
         lu.arrays(0.0)
+    pts, tan, ds, hw = a.path(1)
+    assert np.array_equal(pts, a.points[a.path_start[1]:]) and ds == a.ds[1] and hw == a.half_width
+    assert a.target()[0] is a.target_points and a.target()[2] == a.target_ds
+
+
+def test_arrays_feed_the_plant_lumen():
+    plant = pytest.importorskip("magnav_gym.physics.lumen_plant")
+    a = y_lumen().arrays()
+    for arrays in (a.path(0), a.path(1), a.target()):
+        lu = plant.Lumen(*arrays)  # its own checks: shapes, unit tangents, chords <= ds
+        assert lu.n_points == len(arrays[0])
 
 
 # ----------------------------------------------------------------------------------- closest point
@@ -379,3 +390,12 @@ def test_path_references_stay_on_the_path(kind):
         ref.draw(np.random.default_rng(0), 0.005, 12.0)
     with pytest.raises(ParameterError, match="kind"):
         G.PathReference(kind="spiral").draw(np.random.default_rng(0), L, 12.0)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("family", G.LUMEN_FAMILIES)
+def test_families_valid_on_many_seeds(family):
+    """500 seeds per family: every draw passes validation and the plant check (raises otherwise)."""
+    plant = PlantParams()
+    for seed in range(500):
+        G.draw_lumen(family, np.random.default_rng(seed), plant=plant)

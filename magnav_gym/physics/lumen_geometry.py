@@ -37,6 +37,9 @@ and the paths are concatenated:
     target_*                  the target path resampled on its own: target_points (mt, 2), target_tangents
                               (mt, 2), target_curvature (mt,), target_ds, target_length (s from 0 at the main's
                               start through the junction into the branch); target_path = its path index
+    names      (P,)           the paths' names ('main', then the branches')
+``LumenArrays.path(k)`` and ``.target()`` give one centreline alone as (points, tangents, ds, half_width), the
+single-channel format of ``lumen_plant.Lumen``.
 
 Closest point (``lumen_closest``, numba): the nearest point of the union of the sampled polylines, found by a
 hill climb over the segments of the previous index's path, an exhaustive scan of the junction windows when the
@@ -170,7 +173,10 @@ class Curve:
             c, d1, d2 = self.spline(u), self._d1(u), self._d2(u)
             g = float(np.dot(c - p, d1))
             h = float(np.dot(d1, d1) + np.dot(c - p, d2))
-            u = float(np.clip(u - g / h if h > 0 else u, lo, hi))
+            nu = float(np.clip(u - g / h if h > 0 else u, lo, hi))
+            if abs(nu - u) <= 1e-15 * (1.0 + abs(u)):
+                break
+            u = nu
         a = int(np.clip(np.searchsorted(self.u, u, side="right") - 1, 0, len(self.u) - 2))
         half = 0.5 * (u - self.u[a])
         sv = float(self.s_knots[a] + half * (self._speed(half * _GL_X + 0.5 * (u + self.u[a])) @ _GL_W))
@@ -215,7 +221,7 @@ class Lumen:
         for c in curves:
             self._check_curve(c)
         for k, b in enumerate(self.branches, start=1):
-            s_j, dist = curves[0].project(curves[k].nodes[0])
+            s_j, dist = self._junction_fits[k - 1]
             if dist > JUNCTION_TOL:
                 q = curves[0].at(s_j)[0][0]
                 raise ParameterError(
@@ -245,9 +251,14 @@ class Lumen:
         return self.curves[0].length
 
     @cached_property
+    def _junction_fits(self) -> tuple[tuple[float, float], ...]:
+        """(s on the main, distance from it) of each branch's first point."""
+        return tuple(self.curves[0].project(c.nodes[0]) for c in self.curves[1:])
+
+    @property
     def junctions(self) -> tuple[float, ...]:
         """Arc length on the main centreline of each branch's junction."""
-        return tuple(self.curves[0].project(c.nodes[0])[0] for c in self.curves[1:])
+        return tuple(s for s, _ in self._junction_fits)
 
     @property
     def target_path(self) -> int:
@@ -391,6 +402,16 @@ class LumenArrays(NamedTuple):
     target_length: float
     target_path: int
     names: tuple[str, ...]
+
+    def path(self, k: int) -> tuple[np.ndarray, np.ndarray, float, float]:
+        """(points, tangents, ds, half_width) of path k alone (copies): one centreline at uniform arc length,
+        the format of ``lumen_plant.Lumen``."""
+        rows = slice(int(self.path_start[k]), int(self.path_start[k + 1]))
+        return self.points[rows].copy(), self.tangents[rows].copy(), float(self.ds[k]), self.half_width
+
+    def target(self) -> tuple[np.ndarray, np.ndarray, float, float]:
+        """(points, tangents, ds, half_width) of the resampled target path, as ``path``."""
+        return self.target_points, self.target_tangents, self.target_ds, self.half_width
 
 
 def _min_distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
