@@ -212,6 +212,12 @@ def test_bad_geometry_is_refused_with_the_fix(kwargs, match):
     assert "\n" not in str(info.value) and isinstance(info.value, UserInputError)
 
 
+def test_default_lumen_is_a_straight_lumen_along_x():
+    lu = G.Lumen()
+    assert lu.check() is lu and lu.length == pytest.approx(0.1) and lu.width == 4e-3
+    assert np.allclose(lu.arrays().curvature, 0.0) and G.load_lumen({"width": 3e-3}).centerline == lu.centerline
+
+
 def test_plant_rules_width_and_travel():
     ok = G.Lumen(centerline=((-0.05, 0.0), (0.05, 0.0)), width=3e-3)
     assert ok.check() is ok

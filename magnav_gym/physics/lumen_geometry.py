@@ -198,7 +198,8 @@ class Lumen:
     path to follow (``'main'`` or a branch). Geometry is validated on construction; ``check(plant)`` adds the
     rules that need the plant (the MO's diameter, the magnet's travel)."""
 
-    centerline: tuple[tuple[float, float], ...] = _f((), "m", "[x, y] points of the main centreline (>= 2)")
+    centerline: tuple[tuple[float, float], ...] = _f(((-0.05, 0.0), (0.05, 0.0)), "m", "[x, y] points of the "
+                                                     "main centreline (>= 2); default a straight lumen along x")
     width: float = _f(4e-3, "m", "channel width w (> the MO's diameter 2 r)")
     branches: tuple[Branch, ...] = _f((), "-", "further centrelines, each starting on the main one")
     target: str = _f(MAIN, "-", "'main' or the name of a branch: the path the task follows")
@@ -361,7 +362,8 @@ class Lumen:
         s0 = (0.0,) + self.junctions
         for c, off in zip(self.curves, s0):
             s, p, t, k = c.uniform(ds_max)
-            pts.append(p), tan.append(t), kap.append(k), ss.append(s + off), dss.append(s[1] - s[0])
+            for out, v in ((pts, p), (tan, t), (kap, k), (ss, s + off), (dss, s[1] - s[0])):
+                out.append(v)
             starts.append(starts[-1] + len(s))
         points = np.ascontiguousarray(np.concatenate(pts))
         path_start = np.asarray(starts, dtype=np.int64)
@@ -458,6 +460,7 @@ def _junction_discs(points, path_start, curves, junctions, w):
     radius = np.zeros(max(nj, 0))
     window = np.zeros((max(nj, 0), n_paths, 2), dtype=np.int64)
     rows = [points[path_start[k]:path_start[k + 1]] for k in range(n_paths)]
+    ds = max(float(np.hypot(*np.diff(r, axis=0).T).max()) for r in rows)  # margin: samples vs segments
     for j in range(nj):
         k = j + 1
         jc = rows[k][0]
@@ -465,12 +468,12 @@ def _junction_discs(points, path_start, curves, junctions, w):
         for o in range(n_paths):
             if o == k:
                 continue
-            near_k = _min_distances(rows[k], rows[o]) < w  # branch samples in o's reach, and o's in k's
-            near_o = _min_distances(rows[o], rows[k]) < w
+            near_k = _min_distances(rows[k], rows[o]) < w + ds  # branch samples in o's reach, and o's in k's
+            near_o = _min_distances(rows[o], rows[k]) < w + ds
             for sel, r in ((near_k, rows[k]), (near_o, rows[o])):
                 if sel.any():
                     reach = max(reach, float(np.max(np.hypot(*(r[sel] - jc).T))))
-        rad = reach + 0.5 * w
+        rad = reach + 0.5 * w + ds
         center[j], radius[j] = jc, rad
         for o in range(n_paths):
             inside = np.flatnonzero(np.hypot(*(rows[o] - jc).T) <= rad + 0.5 * w)
