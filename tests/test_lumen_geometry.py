@@ -212,6 +212,17 @@ def test_bad_geometry_is_refused_with_the_fix(kwargs, match):
     assert "\n" not in str(info.value) and isinstance(info.value, UserInputError)
 
 
+def test_lumen_stores_tuples_and_pickles():
+    import pickle
+
+    lu = G.Lumen(centerline=np.array([[0.0, 0.0], [0.01, 0.001], [0.03, 0.0]]), width=3e-3,
+                 branches=[G.Branch("b", [[0.01, 0.001], [0.02, 0.015]])], target="b")
+    assert lu.centerline == ((0.0, 0.0), (0.01, 0.001), (0.03, 0.0)) and isinstance(lu.branches, tuple)
+    assert lu.branches[0].centerline == ((0.01, 0.001), (0.02, 0.015)) and hash(lu) == hash(lu)
+    again = pickle.loads(pickle.dumps(lu))
+    assert again == lu and np.array_equal(again.arrays().points, lu.arrays().points)
+
+
 def test_default_lumen_is_a_straight_lumen_along_x():
     lu = G.Lumen()
     assert lu.check() is lu and lu.length == pytest.approx(0.1) and lu.width == 4e-3

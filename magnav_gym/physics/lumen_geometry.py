@@ -209,6 +209,8 @@ class Lumen:
             raise ParameterError(f"lumen.width = {self.width!r}: give the channel width in metres (> 0)")
         if self.width > 0.05:
             raise ParameterError(f"lumen.width = {self.width} m is wider than 50 mm: did you pass millimetres?")
+        if not all(isinstance(b, Branch) for b in self.branches):
+            raise ParameterError("lumen.branches: give a list of Branch(name, centerline) entries")
         names = [b.name for b in self.branches]
         for n in names:
             if n == MAIN or names.count(n) > 1:
@@ -219,6 +221,10 @@ class Lumen:
             raise ParameterError(f"lumen.target = {self.target!r} names no branch; give 'main' or one of "
                                  f"{names}")
         curves = self.curves  # checks points (count, finite, duplicates)
+        # stored as tuples of floats whatever sequence was given (equality, hashing, to_dict)
+        object.__setattr__(self, "centerline", _tuple(curves[0].nodes))
+        object.__setattr__(self, "branches", tuple(Branch(b.name, _tuple(c.nodes))
+                                                   for b, c in zip(self.branches, curves[1:])))
         for c in curves:
             self._check_curve(c)
         for k, b in enumerate(self.branches, start=1):
