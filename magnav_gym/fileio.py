@@ -175,7 +175,7 @@ def output_dir(out: str | os.PathLike | None, default_prefix: str, overwrite: bo
         for k in range(1, 10_000):
             p = base / (f"{default_prefix}-{stamp}" + (f"-{k}" if k > 1 else ""))
             try:
-                os.mkdir(p)
+                _mkdir(p)
             except FileExistsError:
                 continue
             return _claim(p, command, settings, created=True, parents=parents)
@@ -198,7 +198,7 @@ def output_dir(out: str | os.PathLike | None, default_prefix: str, overwrite: bo
     if not p.exists():
         parents = _mkdirs(p.parent)
         try:
-            os.mkdir(p)
+            _mkdir(p)
             created = True
         except FileExistsError:
             pass
@@ -237,10 +237,19 @@ def _mkdirs(p: Path) -> list[Path]:
         q = q.parent
     for d in reversed(made):
         try:
-            os.mkdir(d)
+            _mkdir(d)
         except FileExistsError:
             made.remove(d)
     return made
+
+
+def _mkdir(d: Path) -> None:
+    try:
+        os.mkdir(d)
+    except FileExistsError:
+        raise
+    except OSError as exc:  # e.g. a read-only or virtual file system that os.access does not see
+        raise OutputError(f"--out {d}: cannot create it ({exc.strerror or exc}); pass a writable folder") from None
 
 
 def _claim(p: Path, command: str, settings: dict | None, created: bool, parents: list | None = None,

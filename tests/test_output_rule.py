@@ -144,13 +144,9 @@ def _overwrite_and_unique(cmd, tmp_path, capsys, monkeypatch):
     assert len(made) == 2 and all((p / WRITES[cmd]).is_file() for p in made), made
 
 
-def test_overwrite_and_default_folders_of_evaluate(tmp_path, capsys, monkeypatch, one_stamp):
-    _overwrite_and_unique("evaluate", tmp_path, capsys, monkeypatch)
-
-
 @pytest.mark.slow
-@pytest.mark.parametrize("cmd", ["run", "compare", "benchmark", "constrained", "calibrate"])
-def test_overwrite_and_default_folders_of_the_other_commands(cmd, tmp_path, capsys, monkeypatch, one_stamp,
+@pytest.mark.parametrize("cmd", ["run", "evaluate", "compare", "benchmark", "constrained", "calibrate"])
+def test_overwrite_and_default_folders_of_every_command(cmd, tmp_path, capsys, monkeypatch, one_stamp,
                                                              no_shipped):
     from magnav_gym.experiments import constrained as CS
 
@@ -442,3 +438,16 @@ def test_r10_the_table4_stage_keeps_its_finished_runs(tmp_path, monkeypatch):
     again = R._table4(ResultsDir(tmp_path / "fresh"), False, None)
     assert again["metrics"] == t4["metrics"]  # the kept run is the run
     np.testing.assert_array_equal(again["traces"]["mode1"]["x"], t4["traces"]["mode1"]["x"])
+
+
+@pytest.mark.parametrize("argv, match", [
+    (["compare", "--policies", ",", "--trials", "2"], "name a controller to compare with mode 3"),  # was a traceback
+    (["compare", "--policies", "mode3", "--trials", "2"], "name a controller to compare with mode 3"),
+    (["evaluate", "--policy", "mode1", "--episodes", "2", "--backend", "ray", "--address", "head-node"],
+     "--address 'head-node': use auto"),
+])
+def test_more_misuse_is_one_line_and_writes_nothing(argv, match, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    rc, err, _ = _cli(capsys, argv)
+    assert rc == 2 and len(err) == 1 and match in err[0], err
+    assert list(tmp_path.iterdir()) == []

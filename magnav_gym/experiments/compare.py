@@ -10,6 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..controllers import POLICIES
+from ..params import UserInputError
 from .benchmark import benchmark
 
 TASKS = ("table4", "monte_carlo", "robustness")
@@ -35,6 +36,9 @@ def compare(policies=("mode1", "mode2", "mode3", "ppo", "sac"), trials: int = 50
         learned[Path(p).stem if p not in shipped else p] = str(path)
     if "mode3" not in scripted:
         scripted = scripted + ("mode3",)  # the reference of the goal check and the normalised scores
+    if len(scripted) + len(learned) < 2:
+        raise UserInputError(f"--policies {','.join(policies)!r}: name a controller to compare with mode 3 (mode 3 "
+                             f"is always in), e.g. --policies mode1,{next(iter(shipped), 'mode2')}")
     return benchmark(learned, scripted=scripted, tasks=list(TASKS), trials=trials, seed=seed,
                      out=out, sweep=False, progress=progress, quiet=quiet, backend=backend, overwrite=overwrite,
                      _command="compare")

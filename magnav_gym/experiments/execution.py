@@ -98,15 +98,16 @@ CONNECT_TIMEOUT = 3.0  # s: a cluster's head answers at once; Ray itself retries
 
 def _check_reachable(address: str) -> None:
     """Fail within seconds, naming the address and the fix, if nothing listens at a ``host:port`` or
-    ``ray://host:port`` address (``auto`` and other forms are left to Ray)."""
+    ``ray://host:port`` address (``auto``, a running cluster on this machine, is left to Ray)."""
     import socket
 
+    if address in ("auto", "local"):
+        return
     target = address[len("ray://"):] if address.startswith("ray://") else address
     host, sep, port = target.rpartition(":")
     if not sep or not host or not port.isdigit():
-        if address.startswith("ray://"):
-            raise UserInputError(f"--address {address!r}: use ray://host:port (e.g. ray://head-node:10001)")
-        return
+        raise UserInputError(f"--address {address!r}: use auto (a cluster started on this machine), host:port (its "
+                             "head, e.g. 10.0.0.5:6379) or ray://host:port (Ray Client, e.g. ray://head-node:10001)")
     if not 0 < int(port) < 65536:
         raise UserInputError(f"--address {address!r}: port {port} is not a TCP port (1..65535)")
     try:
