@@ -121,8 +121,9 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--out", default=None, help="output folder (default: a new runs/run-<time>)")
     r.add_argument("--overwrite", action="store_true", help="write into a non-empty --out (replacing its files)")
     e = sub.add_parser("evaluate", help="evaluate a policy (scripted name or SB3 .zip) on sampled plants")
-    e.add_argument("--policy", required=True, help="mode1 | mode2 | mode3 | a shipped policy (ppo, sac, "
-                   "ppo-lagrangian) | a run folder or model.zip")
+    e.add_argument("--policy", required=True, help="mode1 | mode2 | mode3 (the project's baselines) | mode1-paper | "
+                   "mode2-paper | mode3-paper (the paper's controllers, docs/model.md §5.8) | a shipped policy (ppo, "
+                   "sac, ppo-lagrangian) | a run folder or model.zip")
     e.add_argument("--scenario", default="mc", help="scenario preset on top of the policy's env")
     e.add_argument("--config", default=None, help="a YAML env config (instead of the policy's env + --scenario)")
     e.add_argument("--episodes", type=int, default=100, help="episodes (trials), 1..100000")
@@ -137,6 +138,12 @@ def main(argv: list[str] | None = None) -> int:
     rp.add_argument("--resume", action="store_true", help="continue an interrupted run (--out or the latest)")
     rp.add_argument("--out", default=None, help="results folder (default results/reproduce-<time>)")
     rp.add_argument("--trials", type=int, default=None, help="Monte Carlo trials per mode (default 500)")
+    rp.add_argument("--controllers", choices=("ours", "paper", "both"), default=None,
+                    help="controller set: ours (mode1/2/3, the project's improved baselines; the default of a new "
+                         "run), paper (mode1-paper/2-paper/3-paper, as the paper describes them) or both side by "
+                         "side, with issue 22's goal per set (docs/model.md §5.8); --resume keeps the run's own")
+    rp.add_argument("--no-learned", action="store_true",
+                    help="skip the stage of the shipped learned controllers (a full magnav benchmark of them)")
     t = sub.add_parser("train", help="train SB3 PPO, SAC or TQC on MagNav-v0 (configs/agents/<algo>.yaml)")
     t.add_argument("--algo", required=True, choices=["ppo", "sac", "tqc"],
                    help="Stable-Baselines3 algorithm (tqc: sb3-contrib's)")
@@ -153,7 +160,8 @@ def main(argv: list[str] | None = None) -> int:
     t.add_argument("--threads", type=int, default=1, help="torch threads (1 is fastest for these MLPs)")
     c = sub.add_parser("compare", help="named controllers on the Table 4, Monte Carlo and robustness tasks "
                        "(magnav benchmark restricted to them)")
-    c.add_argument("--policies", default="mode1,mode2,mode3,ppo,sac", help="comma-separated names or .zip paths")
+    c.add_argument("--policies", default="mode1,mode2,mode3,mode1-paper,mode2-paper,mode3-paper,ppo,sac",
+                   help="comma-separated names or .zip paths")
     c.add_argument("--trials", type=int, default=500, help="trials per setting")
     c.add_argument("--seed", type=int, default=7, help="Monte Carlo seed of the trial seeds")
     c.add_argument("--out", default=None, help="output folder (default results/benchmark-<time>)")
@@ -274,7 +282,7 @@ def _dispatch(args) -> None:
         if args.trials is not None and not 2 <= args.trials <= 100_000:
             raise UserInputError(f"--trials {args.trials}: need 2..100000 (at least 2 for the statistics)")
         reproduce(args.out, quick=args.quick, resume=args.resume, trials=args.trials, backend=args.backend,
-                  address=args.address)
+                  address=args.address, controllers=args.controllers, learned=not args.no_learned)
     elif args.cmd == "train":
         from magnav_agents.train import train
 

@@ -124,8 +124,9 @@ def test_benchmark_end_to_end_with_a_two_seed_recipe(tmp_path):
                     out=tmp_path / "bm", progress=False, quiet=True)
     rows = list(csv.DictReader(open(out / "results.csv")))
     labels = {(r["controller"], r["training_seed"]) for r in rows}
-    assert labels == {("mode1", ""), ("mode2", ""), ("mode3", ""), ("random", ""), ("tiny", "0"), ("tiny", "1")}
-    assert len(rows) == 6 * 2 * 6
+    assert labels == {("mode1", ""), ("mode2", ""), ("mode3", ""), ("mode1-paper", ""), ("mode2-paper", ""),
+                      ("mode3-paper", ""), ("random", ""), ("tiny", "0"), ("tiny", "1")}
+    assert len(rows) == 6 * 2 * 9
     text = (out / "report.md").read_text()
     for part in ("## Goal", "## Aggregate", "P(improvement over mode 3)", "## transit (test)", "Kruskal-Wallis"):
         assert part in text

@@ -263,9 +263,12 @@ def recipe_seeds(name: str, spec: str | Path) -> list[Controller]:
 
 
 # ------------------------------------------------------------------------------------------ the run
-SCRIPTED = ("mode1", "mode2", "mode3")
+SCRIPTED = ("mode1", "mode2", "mode3", "mode1-paper", "mode2-paper", "mode3-paper")  # both sets, docs/model.md §5.8
 GOAL_METRICS = ("Er", "NMax")
 TABLE_METRICS = ("Er", "ErMax", "In", "NMax")
+# Load measures the start pose does not pin (NMax is often the load at t = 0 with the magnet under the MO at the
+# start tilt, which a controller does not choose): the peak from t = 0.5 s and the RMS load (metrics.py).
+LOAD_METRICS = ("NMax_late", "N_rms")
 GOAL_P, GOAL_DELTA, GOAL_POI = 0.01, 0.5, 0.9
 
 
@@ -451,9 +454,9 @@ def _benchmark(learned, scripted, suite, tasks, trials, quick, out, sweep, progr
         groups = {m: m for m in scripted} | {name: c.label for name, c in shipped.items()}
         tests = S.comparison_table({k: {g: _finite(res[lab][k]) for g, lab in groups.items()}
                                     for k in TABLE_METRICS})
-        summary = {g: {k: _mean_sd(res[lab][k]) for k in TABLE_METRICS} | {"lost": int(res[lab]["terminated"].sum())}
-                   for g, lab in groups.items()}
-        across = {name: {k: _seed_ci([res[c.label][k] for c in cs]) for k in TABLE_METRICS}
+        summary = {g: {k: _mean_sd(res[lab][k]) for k in TABLE_METRICS + LOAD_METRICS}
+                   | {"lost": int(res[lab]["terminated"].sum())} for g, lab in groups.items()}
+        across = {name: {k: _seed_ci([res[c.label][k] for c in cs]) for k in TABLE_METRICS + LOAD_METRICS}
                   for name, cs in recipes.items()}
         per_task[task.name] = {"split": task.split, "summary": summary, "tests": tests, "across_seeds": across}
         for name in shipped:
@@ -581,15 +584,17 @@ def _figures(outdir: Path, tasks, results, sweeps, recipes, scripted) -> list[st
     rows = math.ceil(len(tasks) / cols)
     fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.6 * rows), squeeze=False)
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    marks = {"mode1": "s", "mode2": "^", "mode3": "*"}
+    marks = {"mode1": "s", "mode2": "^", "mode3": "*"}  # the paper presets: the same shapes, open
     for ax, task in zip(axes.ravel(), tasks):
         res = results[task.name]
         if task.name in sweeps:
             sw = sweeps[task.name]
             ax.scatter(sw["Er"] * 1e3, sw["NMax"] * 1e6, s=6, c="0.75", label="mode 3 tunings (Fig. 9)")
         for m in scripted:
-            ax.scatter(np.nanmean(res[m]["Er"]) * 1e3, np.nanmean(res[m]["NMax"]) * 1e6, marker=marks.get(m, "o"),
-                       s=90 if m == "mode3" else 50, c="k", label=m, zorder=3)
+            paper = m.endswith("-paper")
+            ax.scatter(np.nanmean(res[m]["Er"]) * 1e3, np.nanmean(res[m]["NMax"]) * 1e6,
+                       marker=marks.get(m.removesuffix("-paper"), "o"), s=90 if m == "mode3" else 50,
+                       c="none" if paper else "k", edgecolors="k", label=m, zorder=3)
         for j, (name, cs) in enumerate(recipes.items()):
             er = [np.nanmean(res[c.label]["Er"]) * 1e3 for c in cs]
             nm = [np.nanmean(res[c.label]["NMax"]) * 1e6 for c in cs]
@@ -660,14 +665,17 @@ def _report_md(report: dict, tasks, recipes) -> str:
                           f"{v['poi']:.3f} [{v['poi_ci'][0]:.3f}, {v['poi_ci'][1]:.3f}] |")
     for t in tasks:
         pt = report["per_task"][t.name]
+        cols = TABLE_METRICS + LOAD_METRICS
         md += ["", f"## {t.name} ({t.split})", "", "| controller | " + " | ".join(
-            f"{k} ({DISPLAY[k][1]})" for k in TABLE_METRICS) + " | lost |", "|---" * (len(TABLE_METRICS) + 2) + "|"]
+            f"{k} ({DISPLAY[k][1]})" for k in cols) + " | lost |", "|---" * (len(cols) + 2) + "|"]
         for g, s in pt["summary"].items():
-            md.append(f"| {g} | " + " | ".join(f"{fmt(k, s[k][0])} ± {fmt(k, s[k][1])}" for k in TABLE_METRICS)
+            md.append(f"| {g} | " + " | ".join(f"{fmt(k, s[k][0])} ± {fmt(k, s[k][1])}" for k in cols)
                       + f" | {s['lost']} |")
         for name, a in pt["across_seeds"].items():
             md.append(f"| {name}, mean of seeds [95 % CI] | " + " | ".join(
-                f"{fmt(k, a[k][0])} [{fmt(k, a[k][1])}, {fmt(k, a[k][2])}]" for k in TABLE_METRICS) + " | |")
+                f"{fmt(k, a[k][0])} [{fmt(k, a[k][1])}, {fmt(k, a[k][2])}]" for k in cols) + " | |")
+        md += ["", "NMax_late: the peak load over frames from t = 0.5 s; N_rms: the RMS load. Neither is pinned by "
+               "the start pose, which often sets NMax (the load at t = 0 at the start tilt)."]
         from .stats import to_markdown
 
         md += ["", to_markdown(pt["tests"])]
@@ -675,20 +683,21 @@ def _report_md(report: dict, tasks, recipes) -> str:
 
 
 def summary_table(report: dict) -> str:
-    """A compact Markdown table of a benchmark report: per task, mean Er / NMax of the scripted modes and
-    of each recipe's shipped seed, and whether the goal against mode 3 is met."""
+    """A compact Markdown table of a benchmark report: per task, mean Er / NMax / NMax_late / N_rms of the
+    scripted modes and of each recipe's shipped seed, and whether the goal against mode 3 is met."""
     from ..metrics import fmt
 
     goals = {(g["recipe"], g["task"]): g["met"] for g in report.get("goals", [])}
     first = next(iter(report["per_task"].values()))
     groups = list(first["summary"])
-    head = "| task | split | " + " | ".join(f"{g} Er / NMax" for g in groups) + " | goal met |"
+    shown = ("Er", "NMax") + LOAD_METRICS
+    head = "| task | split | " + " | ".join(f"{g} {' / '.join(shown)}" for g in groups) + " | goal met |"
     lines = [head, "|---" * (len(groups) + 3) + "|"]
     for task, pt in report["per_task"].items():
-        cells = [f"{fmt('Er', pt['summary'][g]['Er'][0])} / {fmt('NMax', pt['summary'][g]['NMax'][0])}" for g in groups]
+        cells = [" / ".join(fmt(k, pt["summary"][g][k][0]) for k in shown) for g in groups]
         met = ", ".join(f"{r}: {'yes' if ok else 'no'}" for (r, t), ok in goals.items() if t == task) or "-"
         lines.append(f"| {task} | {pt['split']} | " + " | ".join(cells) + f" | {met} |")
     lines.append("")
-    lines.append("Er in mm, NMax in uN (means over trials); goal: Holm p < 0.01 and Cliff's delta >= 0.5 against "
-                 "mode 3 on Er and NMax, no MO lost.")
+    lines.append("Er in mm, NMax, NMax_late (the peak from t = 0.5 s) and N_rms in uN (means over trials); goal: Holm "
+                 "p < 0.01 and Cliff's delta >= 0.5 against mode 3 on Er and NMax, no MO lost.")
     return "\n".join(lines)

@@ -1,6 +1,6 @@
 """One evaluator for every controller: ``evaluate(policy, scenario, episodes, seed)`` and ``magnav evaluate``.
 
-Any scripted name (``mode1``, ``mode2``, ``mode3``) or the path of a Stable-Baselines3 ``.zip``. Every
+Any scripted name (``controllers.POLICIES``: ``mode1``, ``mode2``, ``mode3``, ``mode1-paper``, ...) or the path of a Stable-Baselines3 ``.zip``. Every
 policy faces the same sampled plants and noise (``rollout.trial_seeds``). Writes, atomically, per-trial
 ``trials.csv``, ``summary.md``, ``summary.json`` and ``run.yaml`` (resolved config, versions, seeds).
 """
@@ -216,7 +216,12 @@ def evaluate(policy: str, scenario: str = "mc", episodes: int = 100, seed: int =
         atomic_write_text(d / "summary.md", f"# {policy} on {scenario}, {episodes} episodes, seed {seed}\n\n"
                           + summary_markdown({policy: summary}))
         atomic_write_text(d / "summary.json", json.dumps(result, indent=2))
-        write_run_record(d, cfg, {"seed": seed, "trial_seeds": seeds}, {"policy": policy})
+        extra = {"policy": policy}
+        if getattr(pol, "gains", None) is not None:  # a scripted controller: the gains it ran with
+            from ..controllers.gains import gains_record
+
+            extra["gains"] = gains_record(pol.gains)
+        write_run_record(d, cfg, {"seed": seed, "trial_seeds": seeds}, extra)
     if not quiet:
         print(line)
         if r.terminated.any():

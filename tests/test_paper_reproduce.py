@@ -1,0 +1,125 @@
+"""Issue 22: `magnav reproduce --controllers ours|paper|both`, the paper presets in the benchmark, the load
+measures next to NMax, and the gains in evaluate's run record."""
+
+import json
+
+import pytest
+
+from magnav_gym.params import UserInputError
+
+PRESETS = ("mode1-paper", "mode2-paper", "mode3-paper")
+ONE_SET_KEYS = {"checks", "table4", "table5", "table2", "table6", "pareto", "config"}
+
+
+@pytest.mark.slow
+def test_reproduce_both_sets_side_by_side_then_resume(tmp_path, monkeypatch, capsys):
+    """Both sets on a tiny run: each set's report has the keys of a one-set report, the `ours` set's equals a
+    run of `ours` alone (so `both` changes nothing about it), the paper set's data and figures live under
+    paper/, the goal is stated per set; --resume reuses everything and refuses another set."""
+    from magnav_gym.experiments import reproduce as R
+
+    monkeypatch.setattr(R, "_learned_stage", lambda *a, **k: "")  # the learned stage is the benchmark's test
+    both = R.reproduce(str(tmp_path / "both"), quick=True, trials=4, progress=False, controllers="both")
+    printed = capsys.readouterr().out
+    assert "Goal (issue 22) for `paper`" in printed and "[mode1-paper]" not in printed
+    rep = json.loads((both / "report.json").read_text())
+    assert rep["controllers"] == "both" and set(rep["controller_sets"]) == {"ours", "paper"}
+    for s, modes in R.CONTROLLER_SETS.items():
+        one = rep["controller_sets"][s]
+        assert set(one) == ONE_SET_KEYS
+        assert set(one["table5"]["mean"]) == set(modes) and set(one["table4"]) == set(modes)
+        goal = rep["goal"][s]
+        claims = [c["claim"] for c in goal["checks"]]
+        assert sum(c.startswith("Table 5 Er ") for c in claims) == 3 and sum("Table 4" in c for c in claims) == 9
+        assert any(c.startswith("Table 2") for c in claims) and goal["conflict"]
+        # each goal entry is what the measured means say, against the paper's printed Table 5
+        for c in goal["checks"]:
+            if c["claim"].startswith("Table 5 Er "):
+                m = c["claim"].split()[3]
+                rel = one["table5"]["mean"][m]["Er"] / R.PAPER_TABLE5[R._base(m)]["Er"] - 1
+                assert c["holds"] == (abs(rel) <= R.GOAL_TOL)
+    for fig in ("fig6_time_series.png", "fig9_pareto.png", "fig10_shear_thinning.png"):
+        assert (both / fig).stat().st_size > 1000 and (both / "paper" / fig).stat().st_size > 1000
+    assert sorted(p.name for p in (both / "paper" / "mc").glob("*.npz")) == [f"{m}_0000.npz" for m in PRESETS]
+    md = (both / "report.md").read_text()
+    for part in ("## Goal (issue 22)", "## Controller set `ours`", "## Controller set `paper`", "| mode3-paper |",
+                 "NMax_late"):
+        assert part in md
+
+    ours = R.reproduce(str(tmp_path / "ours"), quick=True, trials=4, progress=False, quiet=True)
+    alone = json.loads((ours / "report.json").read_text())
+    assert set(alone) == ONE_SET_KEYS and alone == rep["controller_sets"]["ours"]
+    assert not (ours / "paper").exists() and "controllers" not in json.loads((ours / "settings.json").read_text())
+
+    mtimes = {p: p.stat().st_mtime_ns for p in both.rglob("*.npz")}
+    with pytest.raises(UserInputError, match="--controllers both, not paper"):
+        R.reproduce(str(both), resume=True, controllers="paper", progress=False, quiet=True)
+    R.reproduce(str(both), resume=True, progress=False, quiet=True)  # its own set, nothing recomputed
+    assert {p: p.stat().st_mtime_ns for p in both.rglob("*.npz")} == mtimes
+    assert json.loads((both / "report.json").read_text()) == rep
+
+
+def test_resume_refuses_another_controller_set(tmp_path):
+    """Before any work: the recorded set (an output record, or an old folder's settings.json) is the run's."""
+    from magnav_gym.experiments.reproduce import reproduce
+    from magnav_gym.fileio import record_output
+
+    run = tmp_path / "paper"
+    run.mkdir()
+    record_output(run, "reproduce", {"quick": True, "trials": 4, "controllers": "paper"})
+    for other in ("ours", "both"):
+        with pytest.raises(UserInputError, match=f"--controllers paper, not {other}"):
+            reproduce(str(run), resume=True, controllers=other, quiet=True, progress=False)
+    ours = tmp_path / "ours"
+    ours.mkdir()
+    record_output(ours, "reproduce", {"quick": True, "trials": 4})  # a default run records no set
+    with pytest.raises(UserInputError, match="--controllers ours, not paper"):
+        reproduce(str(ours), resume=True, controllers="paper", quiet=True, progress=False)
+    old = tmp_path / "old"
+    old.mkdir()
+    (old / "settings.json").write_text('{"quick": true, "trials": 4, "controllers": "both"}')
+    with pytest.raises(UserInputError, match="--controllers both, not ours"):
+        reproduce(str(old), resume=True, controllers="ours", quiet=True, progress=False)
+    with pytest.raises(UserInputError, match="choose one of ours, paper, both"):
+        reproduce(str(tmp_path / "new"), controllers="papers", quiet=True, progress=False)
+    assert not (tmp_path / "new").exists()
+
+
+def test_benchmark_and_cli_list_the_paper_presets(capsys):
+    from magnav_gym.cli import main
+    from magnav_gym.controllers import POLICIES
+    from magnav_gym.experiments.benchmark import SCRIPTED
+
+    assert set(PRESETS) <= set(SCRIPTED) and {"mode1", "mode2", "mode3"} <= set(SCRIPTED)
+    assert set(SCRIPTED) <= set(POLICIES)
+    for cmd, flag in (("evaluate", "--policy"), ("compare", "--policies"), ("reproduce", "--controllers")):
+        with pytest.raises(SystemExit):
+            main([cmd, "--help"])
+        text = " ".join(capsys.readouterr().out.split())
+        assert flag in text and ("mode3-paper" in text or "paper" in text)
+    with pytest.raises(SystemExit):
+        main(["compare", "--help"])
+    assert "mode1-paper,mode2-paper,mode3-paper" in capsys.readouterr().out.replace("\n", "").replace(" ", "")
+
+
+def test_summary_table_reports_load_measures_next_to_nmax():
+    from magnav_gym.experiments.benchmark import summary_table
+
+    s = {"Er": [1e-3, 0], "NMax": [0.675e-6, 0], "NMax_late": [0.5e-6, 0], "N_rms": [0.4e-6, 0]}
+    report = {"per_task": {"transit": {"split": "test", "summary": {"mode3-paper": s}}}, "goals": []}
+    table = summary_table(report)
+    assert "mode3-paper Er / NMax / NMax_late / N_rms" in table
+    assert "| 1.000 / 0.675 / 0.500 / 0.400 |" in table
+
+
+@pytest.mark.slow
+def test_evaluate_records_the_resolved_gains(tmp_path):
+    import yaml
+
+    from magnav_gym.controllers import load_preset
+    from magnav_gym.controllers.gains import gains_record
+    from magnav_gym.experiments.evaluate import evaluate
+
+    evaluate("mode3-paper", episodes=1, out=str(tmp_path / "e"), progress=False, quiet=True)
+    rec = yaml.safe_load((tmp_path / "e" / "run.yaml").read_text())
+    assert rec["gains"] == gains_record(load_preset("mode3-paper")) and rec["gains"]["feedforward"] is False
