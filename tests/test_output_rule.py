@@ -282,7 +282,7 @@ def test_r10_reproduce_resume_keeps_the_learned_stage_finished_cells(tmp_path, m
     calls.clear()
     stop = 0
     table = R._learned_stage(run, True, False, 2)
-    total = 4 + len(B.sweep_units(B.load_suite().task("transit"), [0] * 5, True))  # 3 modes, random, the sweep
+    total = len(B.SCRIPTED) + 1 + len(B.sweep_units(B.load_suite().task("transit"), [0] * 5, True))  # + random
     assert len(calls) == total - 2 and "transit" in table
     assert {k: (run.path / "benchmark" / "data" / "transit" / k).stat().st_mtime_ns for k in kept} == mtimes
 
