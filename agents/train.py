@@ -444,9 +444,11 @@ def train(algo: str, *, timesteps: int | None = None, seed: int = 0, out: str | 
         if ck is None and not quiet:
             print(f"--resume: no usable checkpoint in {ckdir}: starting this run again in {outdir}")
     else:
-        if outdir.exists() and any(outdir.iterdir()):
-            raise FileExistsError(f"{outdir} exists and is not empty: pass --resume to continue it, or another --out")
-        _check_writable(outdir)
+        from magnav_gym.fileio import output_dir
+
+        # the one output rule: the folder is claimed atomically (two runs given the same --out cannot share it)
+        # and a non-empty one is refused; what --resume continues is checked against train_start.json
+        output_dir(outdir, outdir.name, command="train", offers=("--resume",))
         atomic_write_text(outdir / "train_start.json", json.dumps(start, indent=2))
     cls = _algos()[algo]
     lagrangian = None

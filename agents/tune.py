@@ -137,8 +137,9 @@ def tune_hyperparameters(algo: str, *, space: str | Path | None = None, trials: 
         from ray.tune.search.optuna import OptunaSearch
     except ImportError:
         raise UserInputError("magnav tune needs Ray Tune and Optuna: pip install 'magnav-gym[ray]'") from None
-    outdir = output_dir(out, f"tune-{algo}").resolve()
-    outdir.mkdir(parents=True, exist_ok=True)
+    outdir = output_dir(out, f"tune-{algo}", command="tune", offers=(),  # tune has no --overwrite or --resume
+                        settings={"algo": algo, "trials": trials, "timesteps": int(timesteps),
+                                  "eval_every": int(eval_every), "seed": seed}).resolve()
     from magnav_gym.experiments.execution import RayBackend
 
     backend = RayBackend(address=address)  # starts or joins Ray (one place for the options)

@@ -343,3 +343,31 @@ def test_train_seeds_checks_each_seed_of_a_folder_without_its_settings_file(tiny
     with pytest.raises(ConfigError, match="seed 0 in .* other settings .*n_epochs"):
         T.train_seeds("ppo", [0, 1], out=out, quiet=True, **{**kw, "config": other})
     assert not (out / "seed1").exists()
+
+
+# ------------------------------------------------------------------ the one output rule in train and tune
+def test_train_claims_its_folder_and_refuses_a_non_empty_one_without_touching_it(tmp_path):
+    """train goes through fileio.output_dir: a non-empty --out is refused (advising --resume, the flag train has,
+    never --overwrite, which it lacks) with its files left as they were."""
+    conf = tmp_path / "ppo.yaml"
+    conf.write_text(PPO_YAML)
+    out = tmp_path / "taken"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    with pytest.raises(FileExistsError, match="--resume") as err:
+        T.train("ppo", config=conf, out=out, timesteps=128, env_overrides=SHORT, progress=False, quiet=True)
+    assert "--overwrite" not in str(err.value)
+    assert [p.name for p in out.iterdir()] == ["notes.txt"] and (out / "notes.txt").read_text() == "mine"
+
+
+def test_tune_refuses_a_non_empty_folder_without_advising_a_flag_it_lacks(tmp_path):
+    pytest.importorskip("ray")
+    from magnav_agents.tune import tune_hyperparameters
+
+    out = tmp_path / "t"
+    out.mkdir()
+    (out / "x").write_text("x")
+    with pytest.raises(FileExistsError, match="another --out") as err:
+        tune_hyperparameters("ppo", trials=1, timesteps=20_000, eval_every=10_000, out=str(out), quiet=True)
+    assert "--overwrite" not in str(err.value) and "--resume" not in str(err.value)
+    assert [p.name for p in out.iterdir()] == ["x"]

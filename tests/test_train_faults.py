@@ -129,5 +129,8 @@ def test_bad_training_arguments_are_refused_before_anything_is_written(conf, tmp
 def test_unwritable_out_fails_before_training(conf, tmp_path):
     f = tmp_path / "a-file"
     f.write_text("x")
-    with pytest.raises(ConfigError, match="cannot write"):
+    from magnav_gym.fileio import OutputError
+
+    with pytest.raises(OutputError, match="cannot write"):
         T.train("ppo", config=conf, out=f / "run", env_overrides=SHORT, progress=False, quiet=True, timesteps=128)
+    assert f.read_text() == "x"  # nothing written where it could not go
