@@ -423,13 +423,13 @@ def closest_on_centreline(pts, tans, m, k, x, y):
 
 @nb.njit(cache=True, fastmath=_FM, inline="always")
 def _wall_normal(x, y, cx, cy, tx, ty):
-    """(|d|, signed cross-track d, outward unit normal) of (x, y) from its closest centreline point."""
+    """(|d|, the signed cross-track distance d (+ left of the flow), outward unit normal) of (x, y) from its closest
+    centreline point."""
     dx = x - cx
     dy = y - cy
-    cross = tx * dy - ty * dx
     dist = _norm(dx, dy)
     if dist > 0.0:
-        return dist, cross, dx / dist, dy / dist
+        return dist, dist if tx * dy - ty * dx >= 0.0 else -dist, dx / dist, dy / dist
     return 0.0, 0.0, -ty, tx
 
 
@@ -600,17 +600,19 @@ def _lumen_model(i, state, cmd, prm, lprm, ref, tdata, tmeta, pts, tans, npts, h
         else:
             f_dz = -mu * (1.0 + r / max(gap, dmin)) * zd
             z, zd, n = kelvin_voigt_step(z, zd, fmz - f_el + f_dz - weight, m, kc, cc, wall + r, h)
-        # 5. side wall, touching and not leaving it: it takes the outward part of the applied force
+        # 5. side wall, touching: the reaction that keeps the outward speed at 0 after the step (velocity-level
+        # complementarity: N_side >= 0, v_n+ <= 0, one of them 0), from the outward force and speed
         fax = fmx + fdx
         fay = fmy + fdy
         dist, cross, nx, ny = _wall_normal(x, y, ccx, ccy, tfx, tfy)
         n_pre = 0.0
-        if dist >= lim - tol and xd * nx + yd * ny >= 0.0:
-            fo = fax * nx + fay * ny
-            if fo > 0.0:
-                n_pre = fo
-                fax -= fo * nx
-                fay -= fo * ny
+        if dist >= lim - tol:
+            meff = m + inertia / (r * r) if regime == _c.ROLL else m
+            nw = fax * nx + fay * ny + meff * (xd * nx + yd * ny) / h
+            if nw > 0.0:
+                n_pre = nw
+                fax -= nw * nx
+                fay -= nw * ny
         # 6. friction, rolling resistance, regime; integrator
         x, y, xd, yd, phx, phy, phxd, phyd, regime, ffx, ffy = mo_tangential_step_2d(
             x, y, xd, yd, phx, phy, phxd, phyd, regime, fax, fay, tdx, tdy, n, m, inertia, r, ks, kd, b1n, b3n,
@@ -765,13 +767,16 @@ def _lumen_serial(state, cmd, prm, lprm, ref, tdata, tmeta, pts, tans, npts, hw,
 
 @nb.njit(cache=True, fastmath=_FM, parallel=True)
 def _lumen_parallel(state, cmd, prm, lprm, ref, tdata, tmeta, pts, tans, npts, hw, diag, n_sub, h):
-    for i in nb.prange(state.shape[0]):
+    for j in nb.prange(state.shape[0]):
+        i = np.int64(j)  # prange's index may be unsigned; mixed with int64 numba would type it float
         _lumen_one(i, state, cmd, prm, lprm, ref, tdata, tmeta, pts, tans, npts, hw, diag, n_sub, h)
 
 
 PARALLEL_THRESHOLD = 64  # as plant.py's
 
 _NO_TABLE = (np.zeros((2, 2, 2, 3), dtype=np.float32), np.zeros(10))  # the exact force model's placeholder
+for _a in _NO_TABLE:
+    _a.setflags(write=False)  # the table's array type: one compiled kernel for both force models
 
 
 def force_arrays(params: PlantParams):
