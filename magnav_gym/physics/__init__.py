@@ -10,6 +10,7 @@ from .field import field_H
 from .forces import ForceTable, force_table, magnetic_force
 from .lumen_field import lumen_field_H, lumen_force
 from .lumen_geometry import Lumen, draw_lumen, load_lumen  # noqa: F401 - issue 23's lumens (§7.6)
+from .lumen_plant import lumen_plant_step  # noqa: F401 - issue 23's 2-D plant step (§7.7)
 from .plant import (DIAG_FIELDS, PARAM_FIELDS, REFERENCE_FIELDS, STATE_FIELDS, initial_state, pack_batch,
                     pack_params, plant_step, reference_array)
 
