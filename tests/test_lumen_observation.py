@@ -141,6 +141,27 @@ def test_y_junction_fork_and_route(target, side):
     assert np.sign(feat(f[4], "dir_sin_10mm")) == side
 
 
+def test_route_walls_are_the_route_channel():
+    a = y_lumen("right").arrays()
+    route = O.PathObservationParams(walls="route")
+    lay = O.PathLayout(route)
+    xy = np.array([[0.025, 0.0085], [-0.01, 3e-4]])  # in the other daughter; on the stem
+    f_lumen, f_route = O.path_features(a, xy, 0.04), O.path_features(a, xy, 0.04, route)
+    e = feat(f_route, "e_cross", lay)
+    assert np.allclose(feat(f_route, "wall_left", lay), 2e-3 - e, atol=1e-15)
+    assert np.allclose(feat(f_route, "wall_right", lay), 2e-3 + e, atol=1e-15)
+    assert feat(f_route, "wall_left", lay)[0] < 0 < feat(f_lumen, "wall_left")[0]  # walled off in the route's channel
+    assert feat(f_route, "wall_left", lay)[1] == pytest.approx(feat(f_lumen, "wall_left")[1], abs=1e-6)
+    inv = [i for i, n in enumerate(lay.names) if not n.startswith("wall")]
+    assert np.array_equal(f_route[:, inv], f_lumen[:, inv])
+    # 5 mm beyond the start of a straight lumen: open-ended along the route, a rounded end for the lumen's
+    # closest point (which clamps to the end point)
+    straight, beyond = G.Lumen().arrays(), [[-0.055, 1e-3]]
+    assert feat(O.path_features(straight, beyond, 0.0, route)[0], "wall_left", lay) == pytest.approx(1e-3, abs=1e-12)
+    assert feat(O.path_features(straight, beyond, 0.0)[0], "wall_left") == pytest.approx(
+        2e-3 - math.hypot(0.005, 1e-3), abs=1e-12)
+
+
 def test_forks_of_a_drawn_y_junction_match_its_geometry():
     rng = np.random.default_rng(3)
     for _ in range(6):
@@ -264,6 +285,7 @@ def test_wrong_shapes_and_inputs_are_refused():
     (dict(lookahead=()), "one or more"), (dict(lookahead=(0.0, 5.0)), "millimetres"),
     (dict(lookahead=(0.005, 0.002)), "increasing"), (dict(lookahead=(0.0, 0.0)), "increasing"),
     (dict(lookahead=(math.nan,)), "lookahead"), (dict(fork_range=0.0), "fork_range"),
+    (dict(walls="union"), "walls"),
 ])
 def test_params_are_validated(kw, match):
     with pytest.raises(ParameterError, match=match):

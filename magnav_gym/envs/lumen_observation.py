@@ -13,7 +13,9 @@ segment, kept in ``LumenObserver.track``):
   tangent t(s_t) (the samples' tangents interpolated linearly and renormalised, as ``path_point``: continuous
   in s) and its second n = (-t_y, t_x) (left).
 * on the **whole lumen** (every path): the walls. wall_left = w/2 - d and wall_right = w/2 + d of the nearest
-  centreline (the lumen's walls are the union of its paths' channels), and which path that is.
+  centreline (the lumen's walls are the union of its paths' channels), and which path that is. With
+  ``walls: route`` the wall entries are w/2 -+ d_t instead: the route's own channel, open beyond its ends, as a
+  plant that has the target path's channel only (lumen_plant today) walls the MO in.
 
 Features (``PathLayout``; SI values, the env divides by ``scales``): e_along = s* - s_t; e_cross = d_t;
 ref_along, ref_across = the reference point p(s*) minus the MO, in the path frame; wall_left, wall_right;
@@ -49,6 +51,7 @@ from ..physics.plant import PARALLEL_THRESHOLD
 from .spaces import LENGTH_SCALE, OBS_BOUND, OFFSET_SCALE
 
 CROSS_SCALE = 0.002  # m: observation unit of cross-track error and wall distances (w/2 is 1.5-2.5 mm)
+WALLS = ("lumen", "route")
 CURVATURE_SCALE = 100.0  # 1/m: observation unit of curvature (radius 10 mm = 1)
 
 
@@ -63,6 +66,9 @@ class PathObservationParams:
     lookahead: tuple[float, ...] = _f((0.0, 0.002, 0.005, 0.01), "m", "arc lengths ahead of the MO's route "
                                       "point where the route's direction and curvature are observed")
     fork_range: float = _f(0.02, "m", "a fork on the route is announced this far before its junction")
+    walls: str = _f("lumen", "-", "'lumen': wall distances from the nearest centreline of any path (the union of "
+                    "the channels); 'route': from the route's own channel, open-ended (the walls of a plant that "
+                    "has the target path's channel only)")
 
     def __post_init__(self) -> None:
         self.validate()
@@ -76,6 +82,8 @@ class PathObservationParams:
         if any(b <= a for a, b in zip(la, la[1:])):
             raise ParameterError(f"observation lookahead = {la!r}: give the distances in increasing order, "
                                  "each once")
+        if self.walls not in WALLS:
+            raise ParameterError(f"observation walls = {self.walls!r}: must be one of {WALLS}")
         fr = self.fork_range
         if not (isinstance(fr, (int, float)) and math.isfinite(fr) and 0.0 < fr <= 0.2):
             raise ParameterError(f"observation fork_range = {fr!r} m: must be in (0, 0.2] m")
@@ -95,16 +103,17 @@ class PathLayout:
     def __init__(self, p: PathObservationParams | None = None):
         p = p or PathObservationParams()
         inf = math.inf
+        of = "nearest centreline" if p.walls == "lumen" else "route"
         rows = {
             "tracking": [
-                ("e_along", "m", OFFSET_SCALE, (-inf, inf), "s* - s: reference arc length minus the MO's, on the route"),
+                ("e_along", "m", OFFSET_SCALE, (-inf, inf), "s* - s: the reference's arc length minus the MO's"),
                 ("e_cross", "m", CROSS_SCALE, (-inf, inf), "the MO's signed distance from the route (+ left)"),
                 ("ref_along", "m", OFFSET_SCALE, (-inf, inf), "reference point - MO, along the route tangent"),
                 ("ref_across", "m", OFFSET_SCALE, (-inf, inf), "reference point - MO, to the left of it"),
             ],
             "walls": [
-                ("wall_left", "m", CROSS_SCALE, (-inf, inf), "w/2 - d of the nearest centreline (< 0: outside)"),
-                ("wall_right", "m", CROSS_SCALE, (-inf, inf), "w/2 + d of the nearest centreline"),
+                ("wall_left", "m", CROSS_SCALE, (-inf, inf), f"w/2 - d of the {of} (< 0: outside)"),
+                ("wall_right", "m", CROSS_SCALE, (-inf, inf), f"w/2 + d of the {of}"),
             ],
             "route": [
                 ("to_end", "m", LENGTH_SCALE, (0.0, inf), "route length - s: distance left to its end"),
@@ -210,7 +219,7 @@ def _put(out, r, j, v, inv, clip):
 @nb.njit(cache=True)
 def _row(out, r, inv, clip, x, y, s_star, track, i, k, pts, ss, pstart, npath, jc, jr, jw, hw,
          tpts, ttan, tkap, ts, nt, tds, tlen, tpath, tleave, tps, fork_s, fork_end, fork_side, nfork,
-         e2, e1, e3, look, fork_range):
+         e2, e1, e3, look, fork_range, route_walls):
     P = npath[k]
     sl, dl, segl, left, right = lumen_closest(pts[k], ss[k], pstart[k, :P + 1], jc[k, :P - 1], jr[k, :P - 1],
                                               jw[k, :P - 1], hw[k], x, y, track[i, 0])
@@ -230,6 +239,8 @@ def _row(out, r, inv, clip, x, y, s_star, track, i, k, pts, ss, pstart, npath, j
     _put(out, r, 1, dt, inv, clip)
     _put(out, r, 2, tx * ex + ty * ey, inv, clip)
     _put(out, r, 3, tx * ey - ty * ex, inv, clip)
+    if route_walls:
+        left, right = hw[k] - dt, hw[k] + dt
     _put(out, r, 4, left, inv, clip)
     _put(out, r, 5, right, inv, clip)
     _put(out, r, 6, max(tlen[k] - st, 0.0), inv, clip)
@@ -269,24 +280,24 @@ def _first_bad(xy, s_star, envs):
 @nb.njit(cache=True)
 def path_features_serial(out, inv, clip, xy, s_star, track, envs, slot, pts, ss, pstart, npath, jc, jr, jw, hw,
                          tpts, ttan, tkap, ts, nt, tds, tlen, tpath, tleave, tps, fork_s, fork_end, fork_side,
-                         nfork, e2, e1, e3, look, fork_range):
+                         nfork, e2, e1, e3, look, fork_range, route_walls):
     """Row r of ``out`` (a view starting at the block's first column) gets the features of env envs[r]."""
     for r in range(envs.shape[0]):
         i = envs[r]
         _row(out, r, inv, clip, xy[i, 0], xy[i, 1], s_star[i], track, i, slot[i], pts, ss, pstart, npath, jc, jr,
              jw, hw, tpts, ttan, tkap, ts, nt, tds, tlen, tpath, tleave, tps, fork_s, fork_end, fork_side, nfork,
-             e2, e1, e3, look, fork_range)
+             e2, e1, e3, look, fork_range, route_walls)
 
 
 @nb.njit(cache=True, parallel=True)
 def path_features_parallel(out, inv, clip, xy, s_star, track, envs, slot, pts, ss, pstart, npath, jc, jr, jw,
                            hw, tpts, ttan, tkap, ts, nt, tds, tlen, tpath, tleave, tps, fork_s, fork_end,
-                           fork_side, nfork, e2, e1, e3, look, fork_range):
+                           fork_side, nfork, e2, e1, e3, look, fork_range, route_walls):
     for r in nb.prange(envs.shape[0]):
         i = envs[r]
         _row(out, r, inv, clip, xy[i, 0], xy[i, 1], s_star[i], track, i, slot[i], pts, ss, pstart, npath, jc, jr,
              jw, hw, tpts, ttan, tkap, ts, nt, tds, tlen, tpath, tleave, tps, fork_s, fork_end, fork_side, nfork,
-             e2, e1, e3, look, fork_range)
+             e2, e1, e3, look, fork_range, route_walls)
 
 
 # ----------------------------------------------------------------------------------------- the forks
@@ -447,7 +458,8 @@ class LumenObserver:
                self._pstart, self._npath, self._jc, self._jr, self._jw, self._hw, self._tpts, self._ttan,
                self._tkap, self._ts, self._nt, self._tds, self._tlen, self._tpath, self._tleave, self._tps,
                self._fork_s, self._fork_end, self._fork_side, self._nfork, self._e2, self._e1, self._e3,
-               self.layout.lookahead, float(self.layout.params.fork_range))
+               self.layout.lookahead, float(self.layout.params.fork_range),
+               self.layout.params.walls == "route")
         return out
 
 
