@@ -236,3 +236,14 @@ def test_default_view_frames_the_whole_lumen():
     g = R.top_view((Y_BRANCH.points[:, 0].min() - 0.014, Y_BRANCH.points[:, 0].max() + 0.014,
                     Y_BRANCH.points[:, 1].min() - 0.014, Y_BRANCH.points[:, 1].max() + 0.014))
     assert cols.max() - cols.min() == pytest.approx(span * g.scale, abs=3)
+
+
+def test_a_plant_lumen_renders_as_its_single_route():
+    from magnav_gym.physics.lumen_plant import straight_lumen
+
+    lumen = straight_lumen(0.06, 4e-3, start=(-0.03, 0.0))
+    img = frame(lumen=lumen)
+    g = geometry()
+    assert tuple(img[int(g.row(0.0)), int(g.col(-0.02))]) == R.TARGET_COLOR
+    assert not color_mask(img, R.CENTERLINE_COLOR).any()  # one path, and it is the route
+    assert tuple(img[int(g.row(0.001)), int(g.col(-0.02))]) == R.FLUID_COLOR
