@@ -1,4 +1,4 @@
-"""The 2-D plant of MagNav-Lumen (physics/lumen_plant.py, docs/model.md §7.6-7.10).
+"""The 2-D plant of MagNav-Lumen (physics/lumen_plant.py, docs/model.md §7.7-7.12).
 
 * Issue 23 item 9: in a straight lumen along x with y_m = 0, psi = 0 and no side contact the 2-D plant
   reproduces MagNav-v0's ``plant_step`` (both contact models, both drive models, the exact force); rotating a

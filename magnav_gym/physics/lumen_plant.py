@@ -1,5 +1,5 @@
 """The plant step of MagNav-Lumen: a batch of MOs on the floor of 2-D lumens under a four-axis magnet
-(docs/model.md §7.6-7.10).
+(docs/model.md §7.7-7.12).
 
 The same design as MagNav-v0's ``plant.plant_step`` (docs/model.md §5.5), stage by stage and reusing its
 functions, with every horizontal quantity a 2-vector:
@@ -45,7 +45,7 @@ from .contact import _sgn, kelvin_voigt_step, kinetic_friction, normal_constrain
 from .drive import dc_motor_advance, dc_motor_coefficients, lag_step, position_controller
 from .forces import DRAG_LINEAR, drag_coefficient, wall_factor
 from .lumen_field import lumen_half_grad_h2
-from .lumen_table import LUMEN_NO_CELL, lumen_force_table, lumen_table_world_cached
+from .lumen_table import LUMEN_NO_CELL, lumen_force_table, lumen_table_lookup_cached
 from .plant import (CONTACT_CONSTRAINT, DEFAULT_N_LIMIT, DRIVE_DC, FORCE_TABLE, P_B1N, P_B3N, P_C_C,
                     P_CONTACT_MODEL, P_DELAY_SUBSTEPS, P_DRAG_BETA0, P_DRAG_LAW, P_DRAG_MIN_GAP,
                     P_DRAG_MU, P_DRIVE_MODEL, P_EL_CONST, P_EPS_U, P_FLOW_INDEX, P_FLUID_DENSITY,
@@ -98,7 +98,7 @@ NO_SEG = -1.0  # state "seg" at reset: the first substep searches the whole cent
 # ---------------------------------------------------------------------------------------------- parameters
 @dataclass(frozen=True)
 class LumenDriveParams:
-    """The axes MagNav-v0 does not have: the y stage and the yaw stage (docs/model.md §7.8).
+    """The axes MagNav-v0 does not have: the y stage and the yaw stage (docs/model.md §7.9).
 
     The y stage shares the x stage's motor, transmission and controller (``DriveParams.*_x``); only its travel
     is its own. The yaw stage is a rotary drive like the tilt's; psi is a multi-turn angle without end stops.
@@ -142,7 +142,7 @@ class LumenDriveParams:
 
 @dataclass(frozen=True)
 class SideWallParams:
-    """The lumen's side walls (docs/model.md §7.9): a unilateral constraint with Coulomb friction."""
+    """The lumen's side walls (docs/model.md §7.10): a unilateral constraint with Coulomb friction."""
 
     friction: float = _p(0.15, "-", "reconstructed: the floor's pair (paper T1/T3 k_frD), the same silicone "
                          "MO on the same wall material", "Coulomb coefficient mu_w along the side wall")
@@ -280,7 +280,7 @@ def _unit(x, y):
 @nb.njit(cache=True, fastmath=_FM, inline="always")
 def mo_tangential_step_2d(x, y, xd, yd, px, py, pxd, pyd, regime, fax, fay, tax, tay, n, m, inertia, r, k_s,
                           k_d, b1n, b3n, k_r0, gamma, h):
-    """``contact.mo_tangential_step`` in vector form (docs/model.md §7.7): position, velocity, rolled angle and
+    """``contact.mo_tangential_step`` in vector form (docs/model.md §7.8): position, velocity, rolled angle and
     rolling rate are 2-vectors, slip v_s = v - r phi_dot; the stick tests use magnitudes, kinetic friction
     and rolling resistance oppose the slip and rolling directions. With every y component 0 it executes the
     1-D step's arithmetic. Returns (x, y, x', y', phi_x, phi_y, phi_x', phi_y', regime, F_frx, F_fry)."""
@@ -526,10 +526,18 @@ def _lumen_model(i, state, cmd, prm, lprm, ref, tdata, tmeta, pts, tans, npts, h
     muw, tol = q[L_SIDE_MU], q[L_SIDE_TOL]
     lim = half - r  # the MO centre's largest distance from the centreline
     cell = LUMEN_NO_CELL
+    ps_c = math.nan
+    cps = 1.0
+    sps = 0.0
     setpath = k_new > 0 or alpha < 1.0
     if not setpath:
         xm_ref, ym_ref, ps_ref, th_ref = xm_new, ym_new, ps_new, th_new
     seg, lam, ccx, ccy, tfx, tfy = closest_on_centreline(lp, lt, mpts, seg, x, y)
+    # the closest point is refreshed only when the MO may have come within the contact band since the last
+    # refresh (h (|x'| + |y'|) per substep bounds its displacement) or the fluid flows along the tangent
+    room = lim - tol - _norm(x - ccx, y - ccy)
+    travel = 0.0
+    fresh = nu != 0.0
     for k in range(n_sub):
         # 1. drives -> magnet pose
         if setpath:
@@ -572,8 +580,17 @@ def _lumen_model(i, state, cmd, prm, lprm, ref, tdata, tmeta, pts, tans, npts, h
             ym = ymin
             ymd = max(ymd, 0.0)
         # 2. magnetic force at the MO
-        if table:
-            gx, gy, gz, cell = lumen_table_world_cached(tdata, tmeta, cell, x - xm, y - ym, ps, th)
+        if table:  # lumen_table_world_cached, with cos and sin of psi kept while the yaw does not move
+            if ps != ps_c:
+                ps_c = ps
+                cps = math.cos(ps)
+                sps = math.sin(ps)
+            dx = x - xm
+            dy = y - ym
+            gu, gv, gz, cell = lumen_table_lookup_cached(tdata, tmeta, cell, cps * dx + sps * dy, cps * dy - sps * dx,
+                                                         th)
+            gx = cps * gu - sps * gv
+            gy = sps * gu + cps * gv
         else:
             gx, gy, gz = lumen_half_grad_h2(x - xm, y - ym, z - zm, ps, th, ha, hb, hc)
         fmx = fc * gx
@@ -604,8 +621,11 @@ def _lumen_model(i, state, cmd, prm, lprm, ref, tdata, tmeta, pts, tans, npts, h
         # complementarity: N_side >= 0, v_n+ <= 0, one of them 0), from the outward force and speed
         fax = fmx + fdx
         fay = fmy + fdy
-        dist, cross, nx, ny = _wall_normal(x, y, ccx, ccy, tfx, tfy)
         n_pre = 0.0
+        if travel >= room:  # the closest point is fresh here (travel was reset to 0 at the refresh)
+            dist, cross, nx, ny = _wall_normal(x, y, ccx, ccy, tfx, tfy)
+        else:
+            dist = 0.0
         if dist >= lim - tol:
             meff = m + inertia / (r * r) if regime == _c.ROLL else m
             nw = fax * nx + fay * ny + meff * (xd * nx + yd * ny) / h
@@ -618,10 +638,17 @@ def _lumen_model(i, state, cmd, prm, lprm, ref, tdata, tmeta, pts, tans, npts, h
             x, y, xd, yd, phx, phy, phxd, phyd, regime, fax, fay, tdx, tdy, n, m, inertia, r, ks, kd, b1n, b3n,
             kr0, gamma, h)
         # 7. side wall: no penetration (projection, perfectly inelastic), Coulomb friction along it
-        seg, lam, ccx, ccy, tfx, tfy = closest_on_centreline(lp, lt, mpts, seg, x, y)
         nside = n_pre
         fsw = 0.0
-        if n_pre > 0.0 or _norm(x - ccx, y - ccy) > lim:
+        travel += h * (abs(xd) + abs(yd))
+        if n_pre > 0.0 or travel >= room or fresh:
+            seg, lam, ccx, ccy, tfx, tfy = closest_on_centreline(lp, lt, mpts, seg, x, y)
+            dfree = _norm(x - ccx, y - ccy)
+            room = lim - tol - dfree
+            travel = 0.0
+        else:
+            dfree = 0.0
+        if n_pre > 0.0 or dfree > lim:
             dist, cross, nx, ny = _wall_normal(x, y, ccx, ccy, tfx, tfy)
             rolling = regime == _c.ROLL
             meff = m + inertia / (r * r) if rolling else m
@@ -652,6 +679,7 @@ def _lumen_model(i, state, cmd, prm, lprm, ref, tdata, tmeta, pts, tans, npts, h
                 if xd == 0.0 and yd == 0.0:
                     regime = _c.REST
             seg, lam, ccx, ccy, tfx, tfy = closest_on_centreline(lp, lt, mpts, seg, x, y)
+            room = lim - tol - _norm(x - ccx, y - ccy)
         t += h
         # 8. metric integrals (right-rectangle rule on the substep grid)
         qq = (k + 1) * inv_n
@@ -676,6 +704,7 @@ def _lumen_model(i, state, cmd, prm, lprm, ref, tdata, tmeta, pts, tans, npts, h
             stime += h
         if regime == _c.REST:
             rest += h
+    seg, lam, ccx, ccy, tfx, tfy = closest_on_centreline(lp, lt, mpts, seg, x, y)
     dist, cross, nx, ny = _wall_normal(x, y, ccx, ccy, tfx, tfy)
     state[i, S_X] = _flush(x)
     state[i, S_Y] = _flush(y)
