@@ -33,6 +33,16 @@ TASKS: dict[str, tuple[str | None, int]] = {
 # MagNav-LowLoad-v0 (100 episodes): mode 1 369, mode 2 260, uniform random actions 429, mode 3 0.13.
 COST_BUDGETS: dict[str, float] = {"MagNav-LowLoad-v0": 1.0}
 
+# MagNav-Lumen (issue 23): MagNavLumenEnv with the config in configs/lumen_tasks/; max_episode_steps = the
+# config's task.horizon (24 s) at 30 Hz (tests/test_lumen_env.py checks each against its config)
+LUMEN_TASKS: dict[str, tuple[str, int]] = {
+    "MagNav-Lumen-v0": ("configs/lumen_tasks/smooth.yaml", 720),
+    "MagNav-Lumen-Arc-v0": ("configs/lumen_tasks/arc.yaml", 720),
+    "MagNav-Lumen-SBend-v0": ("configs/lumen_tasks/sbend.yaml", 720),
+    "MagNav-Lumen-Branch-v0": ("configs/lumen_tasks/branch.yaml", 720),
+    "MagNav-Lumen-Straight-v0": ("configs/lumen_tasks/straight.yaml", 720),
+}
+
 
 def register_envs() -> None:
     for env_id, (config, steps) in TASKS.items():
@@ -45,3 +55,7 @@ def register_envs() -> None:
             max_episode_steps=steps,
             kwargs={} if config is None else {"config": config},
         )
+    for env_id, (config, steps) in LUMEN_TASKS.items():
+        if env_id not in gym.registry:
+            gym.register(id=env_id, entry_point="magnav_gym.envs.lumen_env:MagNavLumenEnv",
+                         max_episode_steps=steps, kwargs={"config": config})

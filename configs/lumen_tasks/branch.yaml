@@ -1,0 +1,12 @@
+# MagNav-Lumen task: Y-junctions, the target (main daughter or branch) drawn per episode as the lumen is, from
+# the seeded plant stream (lumen_geometry.LumenFamilies.y_junction). Constant-speed reference 6-12 mm/s along
+# the target route from 4 mm after its start to 4 mm before its end; 24 s (720 frames at 30 Hz) covers the
+# longest transit (a 126 mm route at 6 mm/s with its 1 s delay and ramp).
+profile: P
+task:
+  family: y_junction
+  horizon: 24.0
+  reference:
+    kind: constant_speed
+    speed: [0.006, 0.012]
+    margin: 0.004
