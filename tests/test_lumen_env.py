@@ -198,3 +198,29 @@ def test_render_frame_shape_and_it_follows_the_magnet():
         env.step(np.array([0.2, 0.0, 0.5, 0.3]))
     f1 = env.render()
     assert f1.shape == f0.shape and np.count_nonzero(np.any(f0 != f1, axis=2)) > 200
+
+
+@pytest.mark.parametrize("env_id", ["MagNav-Lumen-Straight-v0", "MagNav-Lumen-Branch-v0"])
+def test_mode1_on_the_path_reaches_the_target(env_id):
+    from magnav_gym.controllers.lumen_modes import LumenMode1, run_episodes
+
+    env = gym.make(env_id)
+    rows = run_episodes(env, LumenMode1(env), 2, seed=0)
+    assert all(r["success"] == 1.0 and r["progress"] == 1.0 and not r["lost"] for r in rows)
+    assert all(r["Er"] < 3e-3 and r["steps"] < env.spec.max_episode_steps for r in rows)
+
+
+def test_mode1_protocol_state_and_episode_start():
+    from magnav_gym.controllers.lumen_modes import LumenMode1
+
+    env = MagNavLumenEnv(overrides={"task.family": "arc", **QUIET})
+    pol = LumenMode1(env)
+    obs, _ = env.reset(seed=0)
+    a, st = pol.predict(obs, None, np.array([True]))
+    assert a.shape == (4,) and a.dtype == np.float32 and st.shape == (1, 2)
+    a2, st2 = pol.predict(np.stack([obs, obs]), np.vstack([st, st]), np.array([True, False]))
+    assert a2.shape == (2, 4) and np.array_equal(st2[0], st[0]) and np.allclose(st2[1], 2 * st[0])
+    with pytest.raises(UserInputError, match="state"):
+        pol.predict(obs, np.zeros((1, 3)))
+    with pytest.raises(UserInputError, match="absolute"):
+        LumenMode1(MagNavLumenEnv(overrides={"action.mode": "incremental"}))
