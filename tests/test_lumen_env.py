@@ -224,3 +224,36 @@ def test_mode1_protocol_state_and_episode_start():
         pol.predict(obs, np.zeros((1, 3)))
     with pytest.raises(UserInputError, match="absolute"):
         LumenMode1(MagNavLumenEnv(overrides={"action.mode": "incremental"}))
+
+
+def test_camera_latency_and_noise():
+    env = MagNavLumenEnv(overrides={"task.lumen": STRAIGHT, "plant.sensor.latency_frames": 2, **QUIET})
+    obs, info = env.reset(seed=0)
+    lay = env.layout
+    true = [info["state"][[LP.S_X, LP.S_Y]]] * 3  # the MO rested at its start before t = 0
+    for k in range(30):
+        obs, *_, info = env.step(np.array([0.1 * math.sin(0.3 * k), 0.02, 0.0, 0.3]))
+        true.append(info["state"][[LP.S_X, LP.S_Y]])
+        seen = lay.unscale(obs)[[lay.index["x_cam"], lay.index["y_cam"]]]
+        assert np.allclose(seen, true[-3], atol=1e-8, rtol=0)
+    noisy = MagNavLumenEnv(overrides={"task.lumen": STRAIGHT})
+    noisy.reset(seed=1)
+    err = []
+    for _ in range(200):
+        obs, *_, info = noisy.step(np.array([0.0, 0.0, 0.0, 0.0]))
+        err.append(noisy.layout.unscale(obs)[[0, 1]] - info["state"][[LP.S_X, LP.S_Y]])
+    assert np.std(err, axis=0) == pytest.approx([5e-5, 5e-5], rel=0.2)
+
+
+@pytest.mark.slow
+def test_record_video_writes_an_episode(tmp_path):
+    from gymnasium.wrappers import RecordVideo
+
+    env = RecordVideo(gym.make("MagNav-Lumen-Arc-v0", render_mode="rgb_array"), str(tmp_path / "v"),
+                      episode_trigger=lambda e: True, disable_logger=True)
+    env.reset(seed=0)
+    for _ in range(30):
+        env.step(np.zeros(4, np.float32))
+    env.close()
+    videos = list((tmp_path / "v").glob("*.mp4"))
+    assert len(videos) == 1 and videos[0].stat().st_size > 1000

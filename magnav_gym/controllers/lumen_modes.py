@@ -8,9 +8,8 @@ k_p = 1, k_i = 0.5 1/s):
     (x_m, y_m)_ref = p* + k_p e + k_i sum e T_c,    e = p* - p_cam
     theta_ref      = 0                                 (the 1-D mode 1's tilt)
     psi_ref        = the route's heading at the MO (heading_cos, heading_sin), or that + pi, whichever is
-                     nearer the yaw encoder (at theta = 0 the magnet's field is that of a square cuboid
-                     standing on its magnetisation axis: turning it by pi changes nothing, so the yaw never
-                     has to unwind a whole turn), kept within the action's yaw range
+                     nearer the yaw encoder (a cuboid turned by pi about its magnetisation axis is itself: at
+                     theta = 0 both poses are one, so the yaw never unwinds a whole turn), within the yaw range
 
 and the E8 rate limits of the 1-D controllers around the encoders (0.12 m/s per axis, 8 rad/s).
 Modes 2 and 3 and MPPI are not built yet.

@@ -94,6 +94,8 @@ _DOC = r"""
     | 3   | a_theta | theta_ref = a_theta * pi/2 rad       | theta_ref += a_theta * 0.267 rad per step|
 
     (ranges: ``action.travel``, ``yaw_range``, ``tilt_range``; incremental setpoints are clipped to them).
+    The cubic magnet turned by pi about z and tilted by theta is the magnet tilted by -theta: every pose is
+    reachable with psi in [-pi/2, pi/2], so a yaw range of pi never forces a whole turn.
     Out-of-range actions are clipped to [-1, 1]; NaN or infinite actions raise ``UserInputError`` (a
     ``ValueError``) and change nothing.
 
@@ -188,7 +190,7 @@ _DOC = r"""
     * v0: initial release. Not yet (issue 23): a native vector env (``vector_entry_point``), the paper's
       modes 2 and 3 generalised to the path and the MPPI baseline (mode 1 is ``controllers.lumen_modes``),
       parameter randomisation and latency randomisation per episode, the side walls of the non-target
-      branches (the plant has one channel), RecordVideo tests, speed benchmarks of this env.
+      branches (the plant has one channel), speed benchmarks of this env.
     """
 
 
@@ -227,6 +229,7 @@ class MagNavLumenEnv(gym.Env):
         self._diag = np.zeros((1, len(LP.DIAG_FIELDS)))
         self._ref = np.zeros((1, len(LP.REFERENCE_FIELDS)))
         self._observer: LumenObserver | None = None
+        self._fixed = None  # the kernel arrays of a fixed task.lumen, built at the first reset
         self._needs_reset = True
 
     @property
@@ -248,8 +251,14 @@ class MagNavLumenEnv(gym.Env):
         ep_seed = seed if seed is not None else int(self.np_random.integers(0, 2**63 - 1))
         plant_rng, self._noise_rng = episode_streams(ep_seed)
         task = cfg.task
-        self.lumen = task.lumen if task.lumen is not None else draw_lumen(task.family, plant_rng, task.families, pp)
-        arr = self.arrays = self.lumen.arrays()
+        if task.lumen is not None:
+            if self._fixed is None:
+                self._fixed = task.lumen.arrays()
+            self.lumen, arr = task.lumen, self._fixed
+        else:
+            self.lumen = draw_lumen(task.family, plant_rng, task.families, pp)
+            arr = self.lumen.arrays()
+        self.arrays = arr
         self._plant_lumen = LP.LumenBatch.of(LP.Lumen(*arr.target()))
         self._tp, self._tt, self._tds = arr.target_points, arr.target_tangents, arr.target_ds
         self.route_length = L = arr.target_length
