@@ -257,3 +257,17 @@ def test_record_video_writes_an_episode(tmp_path):
     env.close()
     videos = list((tmp_path / "v").glob("*.mp4"))
     assert len(videos) == 1 and videos[0].stat().st_size > 1000
+
+
+def test_leaving_the_lumen_by_its_open_end_is_lost():
+    env = MagNavLumenEnv(overrides={"task.lumen": {"centerline": [[-0.02, 0.0], [0.02, 0.0]], "width": 0.004},
+                                    **QUIET})
+    _, info = env.reset(seed=0)
+    assert info["state"][LP.S_X] == pytest.approx(-0.016)  # 4 mm (the reference margin) into the route
+    for k in range(400):  # the magnet creeps back past the route's start, the MO follows it out
+        _, _, te, tr, info = env.step(np.array([(-0.016 - 5e-5 * k) / 0.06, 0.0, 0.0, 0.0]))
+        if te or tr:
+            break
+    s = info["state"]
+    assert te and info["lost"] and info["along"] < 0.0
+    assert math.hypot(s[LP.S_X] - s[LP.S_X_M], s[LP.S_Y] - s[LP.S_Y_M]) < 0.02  # not lost by distance
