@@ -99,12 +99,12 @@ def _rot(a):
     return np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
 
 
-def _scene(alpha, frames=60):
+def _scene(alpha, frames=60, pp=EXACT):
     """An arc lumen and a magnet moving across it (touching both walls), all turned by alpha about z."""
     R = _rot(alpha)
     base = _arc_lumen(0.03, 1.2, 0.004, center=(0.0, 0.03))
     lum = L.Lumen(base.points @ R.T, base.tangents @ R.T, base.ds, base.half_width)
-    lp = L.LumenPlantParams(plant=EXACT)
+    lp = L.LumenPlantParams(plant=pp)
     x0 = R @ np.array([0.0, 0.0])
     s = L.initial_state(lp, 1, xy0=x0, magnet0=(*(R @ [0.0, 0.0]), alpha, 0.0))
     out, diags = [], []
@@ -118,14 +118,16 @@ def _scene(alpha, frames=60):
     return np.array(out), np.array(diags)
 
 
-def test_rotating_the_scene_rotates_the_trajectory():
-    s0, d0 = _scene(0.0)
+@pytest.mark.parametrize("pp", [EXACT, profile("P")], ids=["exact", "table"])
+def test_rotating_the_scene_rotates_the_trajectory(pp):
+    """The table too: it is stored in the magnet's yaw frame (measured 3e-17 m with either force)."""
+    s0, d0 = _scene(0.0, pp=pp)
     assert np.max(d0[:, L.D_SIDE_TIME]) > 0  # the scene reaches a side wall
     assert np.ptp(s0[:, L.S_X]) > 2e-3 and np.ptp(s0[:, L.S_Y]) > 1e-3
     scale = np.max(np.abs(s0[:, [L.S_X, L.S_Y]]))
     vscale = np.max(np.abs(s0[:, [L.S_X_DOT, L.S_Y_DOT]]))
     for alpha in (0.7, -2.3, math.pi):
-        s1, d1 = _scene(alpha)
+        s1, d1 = _scene(alpha, pp=pp)
         R = _rot(alpha)
         xy = s0[:, [L.S_X, L.S_Y]] @ R.T
         v = s0[:, [L.S_X_DOT, L.S_Y_DOT]] @ R.T
