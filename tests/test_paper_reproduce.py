@@ -123,3 +123,69 @@ def test_evaluate_records_the_resolved_gains(tmp_path):
     evaluate("mode3-paper", episodes=1, out=str(tmp_path / "e"), progress=False, quiet=True)
     rec = yaml.safe_load((tmp_path / "e" / "run.yaml").read_text())
     assert rec["gains"] == gains_record(load_preset("mode3-paper")) and rec["gains"]["feedforward"] is False
+
+
+# ------------------------------------------------------------------ controller gains as calibrated parameters
+def _spec(tmp_path, free: str, extra: str = "") -> str:
+    p = tmp_path / "spec.yaml"
+    p.write_text(f"base: tasks/monte_carlo.yaml\ntargets: t.yaml\nfree:\n  - {free}\n{extra}")
+    return str(p)
+
+
+def test_controller_parameters_are_checked_in_the_spec(tmp_path):
+    from magnav_gym.config import ConfigError
+    from magnav_gym.experiments.calibrate import load_spec
+
+    (tmp_path / "t.yaml").write_text("settings: {}\n")
+    spec = load_spec(_spec(tmp_path, "{param: controller.mode3-paper.k_p, lower: 1.0e-5, upper: 5.0e-5}"))
+    assert spec.free[0].param == "controller.mode3-paper.k_p"
+    for free, match in (("{param: controller.mode9.k_p, lower: 0, upper: 1}", "not a scripted controller"),
+                        ("{param: controller.mode3-paper.w_n, lower: 0, upper: 1}", "no fittable gain 'w_n'"),
+                        ("{param: controller.mode1-paper.k_d, lower: 0, upper: 1}", "no fittable gain 'k_d'"),
+                        # N* sets the start pose of the whole batch, so candidates would not be independent
+                        ("{param: controller.mode3-paper.n_star, lower: 4.0e-7, upper: 2.0e-6}",
+                         "no fittable gain 'n_star'"),
+                        ("{param: controller.mode3-paper.k_i, lower: -1.0e-5, upper: 1.0e-5}", "not a valid gain")):
+        with pytest.raises(ConfigError, match=match):
+            load_spec(_spec(tmp_path, free))
+    (tmp_path / "log.csv").write_text("t,x_cam,x_m,theta_m,x_m_cmd,theta_cmd\n")
+    p = tmp_path / "logspec.yaml"
+    p.write_text("base: tasks/monte_carlo.yaml\nlog: log.csv\nfree:\n"
+                 "  - {param: controller.mode3-paper.k_p, lower: 1.0e-5, upper: 5.0e-5}\n")
+    with pytest.raises(ConfigError, match="closed loop"):
+        load_spec(p)
+
+
+@pytest.mark.slow
+def test_target_fit_recovers_a_hidden_controller_gain(tmp_path):
+    """Targets made by mode3-paper with a hidden k_p (a synthetic target set): the fit frees
+    controller.mode3-paper.k_p, finds the hidden value, writes it as a gains file the controllers load, and
+    scores it on a trial seed the fit never used. The closed-loop metrics are rough in a gain (stick-slip: on 2
+    trials a relative change of 3e-6 in k_p moves Er by 2.5 %), so the recovery is to 10 %; the preset's own
+    k_p (2.4e-5) would be 27 % off."""
+    import yaml
+
+    from magnav_gym.config import make_config
+    from magnav_gym.controllers import load_preset, policy_from_file
+    from magnav_gym.experiments.benchmark import config_root
+    from magnav_gym.experiments.calibrate import Setting, calibrate, closed_loop_metrics
+    from magnav_gym.experiments.rollout import trial_seeds
+
+    hidden, key = 3.3e-5, "controller.mode3-paper.k_p"
+    mc = Setting("mc", make_config(config_root() / "tasks" / "monte_carlo.yaml"), 4, {})
+    sim = closed_loop_metrics(mc, "mode3-paper", [{key: hidden}], trial_seeds(5, 4))
+    targets = {"mode3-paper": {"Er": float(sim["Er"][0]), "ErMax": float(sim["ErMax"][0])}}
+    (tmp_path / "t.yaml").write_text(yaml.safe_dump({"tolerance": 0.05, "trial_seed": 5, "report_trial_seed": 6,
+                                                     "settings": {"mc": {"config": "tasks/monte_carlo.yaml",
+                                                                         "trials": 4, "targets": targets}}}))
+    spec = _spec(tmp_path, f"{{param: {key}, lower: 1.2e-5, upper: 6.0e-5, log_scale: true}}",
+                 "popsize: 6\nmaxiter: 8\nseed: 0\n")
+    out = calibrate(spec, tmp_path / "fit", quiet=True, progress=False)
+    rep = json.loads((out / "calibration.json").read_text())
+    assert rep["fitted"][key] == pytest.approx(hidden, rel=0.1)
+    assert rep["report_trial_seed"] == 6 and len(rep["report_cells"]) == 2
+    pol = policy_from_file(out / "gains_mode3-paper.yaml")
+    preset = load_preset("mode3-paper")
+    assert pol.gains.k_p == pytest.approx(rep["fitted"][key]) and pol.gains.n_star == preset.n_star
+    assert "controller" not in (out / "calibrated.yaml").read_text().split("\n", 2)[2]
+    make_config(out / "calibrated.yaml")  # the plant file stays an env config

@@ -167,9 +167,18 @@ class CalibrationSpec:
     polish_starts: int = 8  # least-squares starts after DE (see calibrate)
     bootstrap: int = 0  # parametric-bootstrap replicates (0: the Jacobian's uncertainty only)
     path: Path | None = None
+    use_settings: tuple[str, ...] | None = None  # target fits: only these settings of the targets file
 
 
-SPEC_KEYS = {"base", "log", "targets", "free", "noise", "popsize", "maxiter", "seed", "polish_starts", "bootstrap"}
+SPEC_KEYS = {"base", "log", "targets", "free", "noise", "popsize", "maxiter", "seed", "polish_starts", "bootstrap",
+             "use_settings"}
+# A free parameter ``controller.<scripted name>.<gain>`` is a gain of that controller (its gains file,
+# configs/controllers/), fitted closed loop with the plant's parameters in a target-metric fit; the gains that
+# take one value per env, so every candidate of a DE population runs in one batch (controllers/gains.py).
+# Not n_star: mode 3 starts every env of a batch at the lowest-load pose of the batch's smallest N*, so an
+# env's result depends on the other candidates' N* (measured: mode3-paper Er 22.7 mm in a DE batch, 5.5 alone).
+CONTROLLER_PREFIX = "controller."
+BATCHED_GAINS = ("k_p", "k_i", "k_d", "k_f")
 
 
 def example_spec() -> Path:
@@ -236,8 +245,17 @@ def load_spec(path: str | Path) -> CalibrationSpec:
     if ints["bootstrap"] == 1:
         raise ConfigError(f"{p}: bootstrap = 1: 0 (no bootstrap) or at least 2 replicates (20 or more for a 95 % "
                           "interval worth reading)")
+    use = raw.get("use_settings")
+    if use is not None and (raw.get("targets") is None or not isinstance(use, list) or not use
+                            or not all(isinstance(u, str) for u in use)):
+        raise ConfigError(f"{p}: use_settings = {use!r}: a non-empty list of setting names of the targets file "
+                          "(only with targets)")
+    if raw.get("log") is not None and any(f.param.startswith(CONTROLLER_PREFIX) for f in free):
+        raise ConfigError(f"{p}: controller.* parameters are fitted closed loop: they need 'targets' (a log is "
+                          "replayed open loop, with its recorded setpoints)")
     spec = CalibrationSpec(str(raw["base"]), None if raw.get("log") is None else str(raw["log"]), tuple(free),
-                           None if raw.get("targets") is None else str(raw["targets"]), noise, path=p, **ints)
+                           None if raw.get("targets") is None else str(raw["targets"]), noise, path=p,
+                           use_settings=None if use is None else tuple(use), **ints)
     base_plant(spec)  # checks the parameter names and that the bounds make valid plants
     return spec
 
@@ -266,6 +284,9 @@ def base_plant(spec: CalibrationSpec) -> PlantParams:
 
     plant = base_config(spec).plant
     for f in spec.free:
+        if f.param.startswith(CONTROLLER_PREFIX):
+            _check_controller_param(f)
+            continue
         if f.param not in VIRTUAL_PARAMS:
             try:
                 base_value(plant, f.param)
@@ -278,6 +299,44 @@ def base_plant(spec: CalibrationSpec) -> PlantParams:
             except ParameterError as exc:
                 raise ConfigError(f"free parameter {f.param}: bound {v:g} is not a valid plant ({exc})") from None
     return plant
+
+
+def controller_param(name: str) -> tuple[str, str] | None:
+    """``controller.<scripted name>.<gain>`` -> (name, gain); None for a plant parameter."""
+    if not name.startswith(CONTROLLER_PREFIX):
+        return None
+    preset, _, gain = name[len(CONTROLLER_PREFIX):].rpartition(".")
+    return preset, gain
+
+
+def _check_controller_param(f: FreeParam) -> None:
+    from ..controllers.gains import PRESETS, load_preset, with_overrides
+
+    preset, gain = controller_param(f.param)
+    if preset not in PRESETS:
+        raise ConfigError(f"free parameter {f.param!r}: {preset!r} is not a scripted controller ({sorted(PRESETS)}); "
+                          "write controller.<name>.<gain>, e.g. controller.mode3-paper.k_p")
+    names = [x.name for x in dataclasses.fields(load_preset(preset))]
+    if gain not in names or gain not in BATCHED_GAINS:
+        raise ConfigError(f"free parameter {f.param!r}: {preset} has no fittable gain {gain!r}; the fittable "
+                          f"gains are {[g for g in BATCHED_GAINS if g in names]}")
+    for v in (f.lower, f.upper):
+        try:
+            with_overrides(load_preset(preset), {gain: v}, preset)
+        except (ParameterError, UserInputError) as exc:
+            raise ConfigError(f"free parameter {f.param}: bound {v:g} is not a valid gain ({exc})") from None
+
+
+def _split_candidate(cand: dict, mode: str) -> tuple[dict, dict]:
+    """A candidate's plant values, and the gains of ``mode`` among its controller values."""
+    plant, gains = {}, {}
+    for k, v in cand.items():
+        cp = controller_param(k)
+        if cp is None:
+            plant[k] = v
+        elif cp[0] == mode:
+            gains[cp[1]] = v
+    return plant, gains
 
 
 # ----------------------------------------------------------------------------------------------- replay
@@ -829,7 +888,12 @@ class Setting:
 
 def load_targets(spec: CalibrationSpec) -> tuple[list[Setting], float, int]:
     """The target-metrics file: ``tolerance`` (relative), ``trial_seed`` and ``settings`` (name -> config,
-    trials, targets per scripted mode and metric, SI units; null = not printed)."""
+    trials, targets per scripted mode and metric, SI units; null = not printed); optional
+    ``report_trial_seed``: the fitted values are also scored on those trials (``_load_targets``)."""
+    return _load_targets(spec)[:3]
+
+
+def _load_targets(spec: CalibrationSpec) -> tuple[list[Setting], float, int, int | None]:
     from ..controllers import POLICIES
     from ..metrics import KEYS
     from .benchmark import config_root
@@ -838,14 +902,26 @@ def load_targets(spec: CalibrationSpec) -> tuple[list[Setting], float, int]:
     if not p.is_file() and (config_root() / spec.targets).is_file():
         p = config_root() / spec.targets
     raw = load_yaml(p)
-    unknown = set(raw) - {"tolerance", "trial_seed", "settings"}
+    unknown = set(raw) - {"tolerance", "trial_seed", "report_trial_seed", "settings"}
     if unknown:
-        raise ConfigError(f"{p}: unknown key(s) {sorted(unknown)}; valid: tolerance, trial_seed, settings")
+        raise ConfigError(f"{p}: unknown key(s) {sorted(unknown)}; valid: tolerance, trial_seed, report_trial_seed, "
+                          "settings")
     tol, seed = float(raw.get("tolerance", 0.15)), raw.get("trial_seed", 7)
     if not tol > 0 or not isinstance(seed, int):
         raise ConfigError(f"{p}: tolerance > 0 and an integer trial_seed needed")
+    report_seed = raw.get("report_trial_seed")
+    if report_seed is not None and (not isinstance(report_seed, int) or report_seed == seed):
+        raise ConfigError(f"{p}: report_trial_seed = {report_seed!r}: an integer other than trial_seed {seed} (the "
+                          "fitted values are reported on trials the fit never used)")
+    if spec.use_settings:
+        missing = sorted(set(spec.use_settings) - set(raw.get("settings") or {}))
+        if missing:
+            raise ConfigError(f"{spec.path}: use_settings {missing} not in {p}'s settings "
+                              f"({sorted(raw.get('settings') or {})})")
     out = []
     for name, st in (raw.get("settings") or {}).items():
+        if spec.use_settings and name not in spec.use_settings:
+            continue
         if not isinstance(st, dict) or set(st) - {"config", "trials", "targets"} or "targets" not in st:
             raise ConfigError(f"{p}: settings.{name}: a mapping with config, trials, targets")
         tg = {}
@@ -862,7 +938,11 @@ def load_targets(spec: CalibrationSpec) -> tuple[list[Setting], float, int]:
         out.append(Setting(str(name), cfg, trials, tg))
     if not out:
         raise ConfigError(f"{p}: no settings")
-    return out, tol, seed
+    for f in spec.free:
+        cp = controller_param(f.param)
+        if cp is not None and not any(cp[0] in st.targets for st in out):
+            raise ConfigError(f"free parameter {f.param}: no target of {cp[0]} in {p}: the fit cannot see it")
+    return out, tol, seed, report_seed
 
 
 def _to_value(f: FreeParam, u: np.ndarray) -> np.ndarray:
@@ -876,12 +956,14 @@ def closed_loop_metrics(setting: Setting, mode: str, candidates: list[dict], see
     from .rollout import rollout
 
     n_c, n_t = len(candidates), len(seeds)
+    split = [_split_candidate(c, mode) for c in candidates]
     lat0 = setting.config.plant.sensor.latency_frames
-    lats = [int(c.get("sensor.latency_frames", lat0)) for c in candidates]
+    lats = [int(pl.get("sensor.latency_frames", lat0)) for pl, _ in split]
     # the camera buffer is sized for the longest latency; every trial then sets its own
     cfg = make_config(setting.config, overrides={"plant.sensor.latency_frames": max(lats)})
-    extra = [{**c, "sensor.latency_frames": lat} for c, lat in zip(candidates, lats) for _ in range(n_t)]
-    r = rollout(make_policy(mode, cfg), cfg, [s for _ in range(n_c) for s in seeds], perturbations=extra)
+    extra = [{**pl, "sensor.latency_frames": lat} for (pl, _), lat in zip(split, lats) for _ in range(n_t)]
+    gains = {g: np.repeat([gs[g] for _, gs in split], n_t) for g in split[0][1]}  # one value per env
+    r = rollout(make_policy(mode, cfg, **gains), cfg, [s for _ in range(n_c) for s in seeds], perturbations=extra)
     means = {k: np.nanmean(v.reshape(n_c, n_t), axis=1) for k, v in r.metrics.items()}
     return means | {"lost": r.terminated.reshape(n_c, n_t).any(axis=1)}
 
@@ -896,7 +978,7 @@ def fit_metrics(spec: CalibrationSpec, out=None, *, quiet: bool = False, progres
     from .rollout import trial_seeds
 
     t0 = time.perf_counter()
-    settings, tol, tseed = load_targets(spec)
+    settings, tol, tseed, report_seed = _load_targets(spec)
     cfg = base_config(spec)
     outdir = output_dir(out, "calibrate", overwrite, command="calibrate",
                         settings={"spec": str(Path(spec.path).resolve()), "bootstrap": spec.bootstrap})
@@ -926,7 +1008,9 @@ def fit_metrics(spec: CalibrationSpec, out=None, *, quiet: bool = False, progres
         return chi.reshape(-1, len(lat_range)), {"res": res, "sims": sims, "cands": cands}
 
     bar = progress_bar(spec.maxiter, "calibrate (DE generations)", progress)
-    de = _de(spec, lambda cols: simulate(cols.T)[0].min(axis=1), lo, hi, 1e-6, callback=_ticker(bar))
+    starts = [None if f.start is None else (math.log10(f.start) if f.log_scale else f.start) for f in cont]
+    x0 = np.array(starts) if all(v is not None for v in starts) else None  # e.g. the preset's own gains
+    de = _de(spec, lambda cols: simulate(cols.T)[0].min(axis=1), lo, hi, 1e-6, callback=_ticker(bar), x0=x0)
     if bar is not None:
         bar.close()
     chi, detail = simulate(de.x)
@@ -942,31 +1026,72 @@ def fit_metrics(spec: CalibrationSpec, out=None, *, quiet: bool = False, progres
     per_latency = {f"{st.name} {mode}": {k: [float(v) for v in detail["sims"][(st.name, mode)][k]]
                                          for k in ("Er", "ErMax", "NMax")}
                    for st in settings for mode in st.targets}
-    values = {k: v for k, v in best.items()}
+    values = {k: v for k, v in best.items() if controller_param(k) is None}  # the plant's: calibrated.yaml
+    gains = _fitted_gains(best)  # the controllers': one gains file each
+    reported = None
+    if report_seed is not None:  # the fitted values on trials the fit never used
+        reported = []
+        for st in settings:
+            rs = trial_seeds(report_seed, st.trials)
+            for mode, mets in st.targets.items():
+                sim = closed_loop_metrics(st, mode, [best], rs)
+                evals["episodes"] += st.trials
+                reported += [{"setting": st.name, "mode": mode, "metric": k, "target": v, "simulated": float(sim[k][0]),
+                              "rel_error": float(sim[k][0]) / v - 1.0,
+                              "within_tolerance": bool(abs(float(sim[k][0]) / v - 1.0) <= tol)}
+                             for k, v in mets.items()]
     rep = {"spec": str(spec.path), "targets": spec.targets, "tolerance": tol, "trial_seed": tseed,
-           "fitted": values, "chi2": float(chi[0, li]),
+           "fitted": {**values, **{k: v for k, v in best.items() if controller_param(k) is not None}},
+           "gains_files": sorted(f"gains_{n}.yaml" for n in gains), "chi2": float(chi[0, li]),
            "latency_profile_chi2": {int(L): float(c) for L, c in zip(lat_range, chi[0])},
            "cells": rows, "within_tolerance": sum(r["within_tolerance"] for r in rows), "n_cells": len(rows),
            "orderings_kept": orderings, "per_latency": per_latency, "episodes": evals["episodes"],
            "de_generations": int(de.nit), "wall_seconds": time.perf_counter() - t0, "versions": versions()}
+    if reported is not None:
+        rep |= {"report_trial_seed": report_seed, "report_cells": reported,
+                "report_within_tolerance": sum(r["within_tolerance"] for r in reported)}
     atomic_write_text(outdir / "calibration.json", json.dumps(_finite_json(rep), indent=2, allow_nan=False))
     atomic_write_text(outdir / "calibrated.yaml", _calibrated_config(cfg, values))
+    for name, text in gains.items():
+        atomic_write_text(outdir / f"gains_{name}.yaml", text)
     md = _metrics_md(rep)
     atomic_write_text(outdir / "report.md", md)
     write_run_record(outdir, make_config(_yaml_load(_calibrated_config(cfg, values))), {"seed": spec.seed},
                      {"spec": str(spec.path)})
     if not quiet:
         print(md)
-        print(f"wrote {outdir}/report.md, calibration.json, calibrated.yaml")
+        print(f"wrote {outdir}/report.md, calibration.json, calibrated.yaml"
+              + "".join(f", {f}" for f in rep["gains_files"]))
     return outdir
+
+
+def _fitted_gains(best: dict) -> dict[str, str]:
+    """Per controller with fitted gains: its gains file (the preset's, with the fitted values), which
+    ``controllers.policy_from_file`` and every command taking a gains YAML read."""
+    import yaml
+
+    from ..controllers.gains import gains_record, load_preset, with_overrides
+
+    per: dict[str, dict] = {}
+    for k, v in best.items():
+        cp = controller_param(k)
+        if cp is not None:
+            per.setdefault(cp[0], {})[cp[1]] = float(v)
+    out = {}
+    for name, vals in per.items():
+        rec = gains_record(with_overrides(load_preset(name), vals, name))
+        out[name] = (f"# Written by magnav calibrate: {name}'s gains with the fitted "
+                     + ", ".join(f"{g} = {v:.6g}" for g, v in vals.items()) + "\n"
+                     + yaml.safe_dump({k: v for k, v in rec.items() if v is not None}, sort_keys=False))
+    return out
 
 
 def _orderings(detail, settings, li) -> dict:
     """Does the fit keep the paper's orderings mode3 < mode2 < mode1 (Table 5 claims) per setting and metric?"""
     out = {}
     for st in settings:
-        modes = [m for m in ("mode3", "mode2", "mode1") if m in st.targets]
-        if len(modes) < 3:
+        modes = [m for b in ("mode3", "mode2", "mode1") for m in st.targets if m.removesuffix("-paper") == b]
+        if len(modes) != 3:
             continue
         for k in ("Er", "ErMax", "In", "NMax"):
             tg = [st.targets[m].get(k) for m in modes]
@@ -998,6 +1123,17 @@ def _metrics_md(rep: dict) -> str:
            f"{list(rep['latency_profile_chi2'])} frames", ""]
     for key, mets in rep["per_latency"].items():
         md.append(f"* {key}: " + ", ".join(f"{1e3 * e:.2f} / {1e3 * m:.1f}" for e, m in zip(mets["Er"], mets["ErMax"])))
+    if rep.get("report_cells") is not None:
+        md += ["", f"### The fitted values on trials the fit never used (trial seed {rep['report_trial_seed']}): "
+               f"{rep['report_within_tolerance']} of {len(rep['report_cells'])} targets within ±"
+               f"{100 * rep['tolerance']:.0f} %", "", "| setting | mode | metric | target | simulated | error | within |",
+               "|---|---|---|---|---|---|---|"]
+        md += [f"| {r['setting']} | {r['mode']} | {r['metric']} | {fmt(r['metric'], r['target'])} | "
+               f"{fmt(r['metric'], r['simulated'])} | {100 * r['rel_error']:+.1f} % | "
+               f"{'yes' if r['within_tolerance'] else '**no**'} |" for r in rep["report_cells"]]
+    if rep.get("gains_files"):
+        md += ["", "Fitted controller gains: " + ", ".join(rep["gains_files"]) + " (gains files; "
+               "`controllers.policy_from_file` reads them)."]
     md += ["",
            f"{rep['episodes']} closed-loop episodes, {rep['de_generations']} DE generations, {rep['wall_seconds']:.0f} s."]
     return "\n".join(md) + "\n"
