@@ -1,0 +1,304 @@
+"""The batched core of MagNav-Lumen: N envs, one ``lumen_plant.advance`` call per step, one path-feature kernel
+call per step. ``MagNavLumenEnv`` is this core with N = 1 and ``MagNavLumenVectorEnv`` with N sub-envs, so both
+run the same code (the contract is documented in ``MagNavLumenEnv``'s docstring).
+
+Per-env Python work per step: the reference point (a numba scalar function) and the camera noise draw (each
+env's own noise stream), so a batch and N single envs with the same episode seeds give the same numbers.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..params import UserInputError, force_scale
+from ..physics import lumen_plant as LP
+from ..physics.lumen_geometry import Lumen, draw_lumen, path_point, reference_point
+from .core import episode_streams
+from .lumen_config import LumenEnvConfig
+from .lumen_observation import LumenObserver, PathLayout, PathObservationParams
+from .spaces import ANGLE_SCALE, LENGTH_SCALE, OBS_BOUND, SPEED_SCALE
+
+TERMS = ("tracking", "normal_force", "side_wall", "action_rate", "lost", "excess")
+METRIC_KEYS = ("Er", "ErMax", "cross_rms", "In", "NMax", "N_rms", "N_side_max", "side_time", "progress",
+               "success", "T")
+METRIC_UNITS = {"Er": "m", "ErMax": "m", "cross_rms": "m", "In": "N^2 s", "NMax": "N", "N_rms": "N",
+                "N_side_max": "N", "side_time": "s", "progress": "-", "success": "-", "T": "s"}
+
+# the rig's own entries, before the path-frame features: (name, unit, scale, doc)
+_HEAD = (("x_cam", "m", LENGTH_SCALE, "camera x of the MO (noise, latency)"),
+         ("y_cam", "m", LENGTH_SCALE, "camera y of the MO (noise, latency)"),
+         ("x_m", "m", LENGTH_SCALE, "x stage, linear encoder"),
+         ("y_m", "m", LENGTH_SCALE, "y stage, linear encoder"),
+         ("psi_m", "rad", math.pi, "magnet yaw, rotary encoder (multi-turn)"),
+         ("theta_m", "rad", ANGLE_SCALE, "magnet tilt, rotary encoder"),
+         ("x_ref", "m", LENGTH_SCALE, "reference point x"),
+         ("y_ref", "m", LENGTH_SCALE, "reference point y"),
+         ("vx_ref", "m/s", SPEED_SCALE, "reference velocity x"),
+         ("vy_ref", "m/s", SPEED_SCALE, "reference velocity y"))
+_TAIL = tuple((f"prev_action_{k}", "-", 1.0, "the last (clipped) action") for k in ("x", "y", "psi", "theta"))
+
+# accumulator columns of the episode metrics
+_E2, _EMAX, _N2, _NMAX, _NS2, _NSMAX, _STIME, _CROSS2, _K = range(9)
+
+
+class LumenLayout:
+    """Names, units, scales and ``index`` of the observation (obs = value / scale, clipped to +-10)."""
+
+    def __init__(self, p: PathObservationParams):
+        self.path = PathLayout(p)
+        rows = list(_HEAD) + [(n, u, float(s), d) for n, u, s, d in zip(self.path.names, self.path.units,
+                                                                         self.path.scales, self.path.docs)]
+        rows += list(_TAIL)
+        self.path_col = len(_HEAD)
+        self.names = tuple(r[0] for r in rows)
+        self.units = tuple(r[1] for r in rows)
+        self.scales = np.array([r[2] for r in rows])
+        self.docs = tuple(r[3] for r in rows)
+        self.index = {n: i for i, n in enumerate(self.names)}
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+    def unscale(self, obs: np.ndarray) -> np.ndarray:
+        return np.asarray(obs, dtype=np.float64) * self.scales
+
+    def table(self) -> str:
+        lines = ["| Num | Name | Meaning | Unit | Scale |", "|-----|------|---------|------|-------|"]
+        lines += [f"| {j} | {n} | {d} | {u} | {s:g} |"
+                  for j, (n, u, s, d) in enumerate(zip(self.names, self.units, self.scales, self.docs))]
+        return "\n".join(lines)
+
+
+class LumenCore:
+    """N MagNav-Lumen envs (``config`` shared). ``reset_env(i, seed)`` starts env i's episode with an episode
+    seed; ``step(actions)`` advances every env (ended ones too: the caller resets them)."""
+
+    def __init__(self, config: LumenEnvConfig, n: int):
+        self.config = cfg = config
+        self.n = n
+        pp = cfg.plant
+        self.params = LP.LumenPlantParams(pp, cfg.drive, cfg.side)
+        self.force_scale = force_scale(pp)
+        self.n_limit = cfg.reward.normal_limit * self.force_scale
+        self.side_limit = cfg.reward.side_limit * self.force_scale
+        self.n_s = cfg.reward.normal_scale * self.force_scale
+        packed, lpacked = LP.pack_lumen_batch(self.params, self.n_limit)
+        self.packed, self.lpacked = np.repeat(packed, n, axis=0), np.repeat(lpacked, n, axis=0)
+        self.tables = LP.force_arrays(pp)
+        self.period = pp.control_period
+        self.substeps, self.substep = pp.substeps, pp.substep
+        self.max_frames = int(round(cfg.task.horizon / self.period))
+        self.layout = LumenLayout(cfg.observation)
+        self.inv = 1.0 / self.layout.scales
+        a = cfg.action
+        self.range = np.array([a.travel, a.travel, a.yaw_range, a.tilt_range])
+        self.step_size = np.array([a.travel_step, a.travel_step, a.yaw_step, a.tilt_step])
+        self.state = LP.initial_state(self.params, n)
+        self.command = np.zeros((n, 4))
+        self.prev_action = np.zeros((n, 4))
+        self.diag = np.zeros((n, len(LP.DIAG_FIELDS)))
+        self.ref = np.zeros((n, len(LP.REFERENCE_FIELDS)))
+        self.ref_now = np.zeros((n, 5))  # x*, y*, vx*, vy*, s* at the current frame
+        self.cam = np.zeros((n, pp.sensor.latency_frames + 1, 2))  # newest first
+        self.obs = np.zeros((n, len(self.layout)))
+        self.last_obs = np.zeros((n, len(self.layout)), dtype=np.float32)
+        self.frame = np.zeros(n, dtype=np.int64)
+        self.acc = np.zeros((n, 9))
+        self.along = np.zeros(n)
+        self.success = np.zeros(n, dtype=bool)
+        self.s_start, self.s_goal = np.zeros(n), np.ones(n)
+        self.route_length, self.goal = np.ones(n), np.zeros((n, 2))
+        self.rows: list = [None] * n
+        self.lumens: list = [None] * n
+        self.arrays: list = [None] * n
+        self.noise: list = [None] * n
+        self._fixed = None  # the kernel arrays of a fixed task.lumen, built once
+        blank = Lumen().arrays()
+        self._plant_lumens = [LP.Lumen(*blank.target())] * n
+        self.plant_lumen = LP.LumenBatch.of(self._plant_lumens)
+        self.observer = LumenObserver([blank] * n, n, cfg.observation)
+
+    # ------------------------------------------------------------------------------------------ reset
+    def reset_env(self, i: int, seed: int | None) -> dict:
+        """Start env i's episode from episode seed ``seed`` (``core.episode_streams``); returns its reset info."""
+        cfg, pp, task = self.config, self.config.plant, self.config.task
+        plant_rng, noise_rng = episode_streams(seed)
+        if task.lumen is not None:
+            if self._fixed is None:
+                self._fixed = task.lumen.arrays()
+            lumen, arr = task.lumen, self._fixed
+        else:
+            lumen = draw_lumen(task.family, plant_rng, task.families, pp)
+            arr = lumen.arrays()
+        tp, tt, tds = arr.target_points, arr.target_tangents, arr.target_ds
+        L = arr.target_length
+        row = task.reference.draw(plant_rng, L, task.horizon)
+        margin = task.reference.margin
+        if task.reference.kind == "constant_speed":
+            s_end = reference_point(row, task.horizon, tp, tt, tds)[4]
+            if s_end < L - margin - 1e-6:
+                raise UserInputError(
+                    f"the reference reaches s* = {s_end * 1e3:.1f} mm of the route's {L * 1e3:.1f} mm by the horizon "
+                    f"{task.horizon} s: raise task.horizon or task.reference.speed")
+        self.lumens[i], self.arrays[i], self.rows[i], self.noise[i] = lumen, arr, row, noise_rng
+        self._set_plant_lumen(i, LP.Lumen(*arr.target()))
+        self.observer.set_lumen(i, arr)
+        gx, gy, _, _ = path_point(tp, tt, tds, L - margin)
+        self.goal[i] = gx, gy
+        r0 = reference_point(row, 0.0, tp, tt, tds)
+        x0, y0, s0 = r0[0], r0[1], r0[4]
+        _, _, tx, ty = path_point(tp, tt, tds, s0)
+        self.route_length[i], self.s_start[i], self.s_goal[i] = L, s0, L - margin
+        magnet0 = (x0, y0, math.atan2(ty, tx), cfg.termination.initial_theta)
+        self.state[i] = LP.initial_state(self.params, 1, (x0, y0), magnet0)[0]
+        self.command[i] = magnet0
+        self.prev_action[i] = np.clip(self.command[i] / self.range, -1.0, 1.0)
+        self.cam[i] = np.array([x0, y0]) + pp.sensor.position_noise * noise_rng.standard_normal(2)
+        self.frame[i] = 0
+        self.acc[i] = 0.0
+        self.along[i] = s0
+        self.success[i] = False
+        self.diag[i] = 0.0
+        self.diag[i, LP.D_X_REF], self.diag[i, LP.D_Y_REF] = x0, y0
+        self.ref_now[i] = r0
+        self._observe(np.array([i]))
+        return {"lumen": lumen, "reference": row.copy(), "goal": self.goal[i].copy(), "state": self.state[i].copy()}
+
+    def _set_plant_lumen(self, i: int, lum: LP.Lumen) -> None:
+        self._plant_lumens[i] = lum
+        b = self.plant_lumen
+        m = lum.n_points
+        if m > b.points.shape[1]:
+            self.plant_lumen = LP.LumenBatch.of(self._plant_lumens)
+            return
+        b.points[i, :m], b.tangents[i, :m] = lum.points, lum.tangents
+        b.points[i, m:], b.tangents[i, m:] = 0.0, 0.0
+        b.n_points[i], b.ds[i], b.half_width[i] = m, lum.ds, lum.half_width
+
+    # ------------------------------------------------------------------------------------------- step
+    def apply_actions(self, actions) -> np.ndarray:
+        """Clip (N, 4) actions and turn them into the four setpoints (the one place of the scaling)."""
+        raw = np.asarray(actions, dtype=np.float64)
+        if raw.size != 4 * self.n or raw.ndim not in (1, 2) or raw.shape[-1] != 4:
+            raise UserInputError(f"actions must have shape ({self.n}, 4) (a_x, a_y, a_psi, a_theta) per env"
+                                 + (" or (4,)" if self.n == 1 else "") + f", got {raw.shape}")
+        raw = raw.reshape(self.n, 4)
+        bad = np.argwhere(~np.isfinite(raw))
+        if len(bad):
+            i, j = bad[0]
+            raise UserInputError(f"action contains a non-finite value {float(raw[i, j])!r} at index "
+                                 f"{(int(i), int(j)) if self.n > 1 else int(j)}: actions must be finite numbers in "
+                                 "[-1, 1] (a diverged policy?)")
+        a = np.clip(raw, -1.0, 1.0)
+        if self.config.action.mode == "incremental":
+            self.command[:] = np.clip(self.command + a * self.step_size, -self.range, self.range)
+        else:
+            self.command[:] = a * self.range
+        return a
+
+    def step(self, actions):
+        """Advance every env one frame. Returns (obs float32 (N, d), reward (N,), terminated (N,), truncated (N,),
+        info dict of (N,) arrays: the reward terms, cost, loads, flags)."""
+        a = self.apply_actions(actions)
+        cfg, rw, n = self.config, self.config.reward, self.n
+        t1 = (self.frame + 1) * self.period
+        self.ref[:, :4] = self.ref_now[:, :4]
+        for i in range(n):
+            self.ref_now[i] = reference_point(self.rows[i], t1[i], self.arrays[i].target_points,
+                                              self.arrays[i].target_tangents, self.arrays[i].target_ds)
+        self.ref[:, 4:] = self.ref_now[:, :4]
+        LP.advance(self.state, self.command, self.packed, self.lpacked, self.ref, self.tables, self.plant_lumen,
+                   self.substeps, self.substep, self.diag)
+        self.frame += 1
+        s, d, T = self.state, self.diag, self.period
+        nonfinite = ~(np.all(np.isfinite(s), axis=1) & np.all(np.isfinite(d), axis=1))
+        ok = ~nonfinite
+        sigma = cfg.plant.sensor.position_noise
+        self.cam[ok, 1:] = self.cam[ok, :-1].copy()
+        for i in np.flatnonzero(ok):
+            self.cam[i, 0] = s[i, [LP.S_X, LP.S_Y]] + sigma * self.noise[i].standard_normal(2)
+        n_s = self.n_s
+        with np.errstate(invalid="ignore"):
+            side_rms = np.sqrt(np.maximum(d[:, LP.D_N_SIDE2_INT], 0.0) / T)
+            cost = d[:, LP.D_N_EXCESS_INT] / (T * n_s) + np.maximum(0.0, side_rms - self.side_limit) / n_s
+            along, cross = d[:, LP.D_ALONG].copy(), d[:, LP.D_CROSS].copy()
+            dist_m = np.hypot(s[:, LP.S_X] - s[:, LP.S_X_M], s[:, LP.S_Y] - s[:, LP.S_Y_M])
+            lost = nonfinite | (dist_m > cfg.termination.lost_distance) | ~(
+                (along >= 0.0) & (along <= self.route_length))
+            success = ~lost & (np.hypot(s[:, LP.S_X] - self.goal[:, 0], s[:, LP.S_Y] - self.goal[:, 1])
+                               <= cfg.task.goal_tolerance)
+            terms = {
+                "tracking": -rw.tracking_weight * d[:, LP.D_E2_INT] / (T * rw.error_scale**2),
+                "normal_force": -rw.normal_weight * d[:, LP.D_N2_INT] / (T * n_s * n_s),
+                "side_wall": -rw.side_weight * d[:, LP.D_N_SIDE2_INT] / (T * n_s * n_s),
+                "action_rate": -rw.action_rate_weight * np.sum((a - self.prev_action) ** 2, axis=1),
+                "lost": np.where(lost, -rw.lost_weight * (self.max_frames - self.frame), 0.0),
+                "excess": -rw.cost_weight * cost,
+            }
+        for k in TERMS:
+            if k != "lost":
+                terms[k] = np.where(nonfinite, 0.0, terms[k])
+        cost = np.where(nonfinite, 0.0, cost)
+        reward = terms["tracking"].copy()
+        for k in TERMS[1:]:
+            reward += terms[k]
+        acc = self.acc
+        for col, src, op in ((_E2, LP.D_E2_INT, np.add), (_EMAX, LP.D_E_MAX, np.maximum),
+                             (_N2, LP.D_N2_INT, np.add), (_NMAX, LP.D_N_MAX, np.maximum),
+                             (_NS2, LP.D_N_SIDE2_INT, np.add), (_NSMAX, LP.D_N_SIDE_MAX, np.maximum),
+                             (_STIME, LP.D_SIDE_TIME, np.add)):
+            acc[ok, col] = op(acc[ok, col], d[ok, src])
+        acc[ok, _CROSS2] += cross[ok] ** 2
+        acc[:, _K] += 1.0
+        self.along[ok] = along[ok]
+        idx = np.flatnonzero(ok)
+        if len(idx):
+            self._observe(idx)
+        obs = self.last_obs.copy()  # non-finite envs keep their last observation
+        self.prev_action[:] = a
+        self.success[:] = success
+        terminated = lost | success
+        truncated = ~terminated & (self.frame >= self.max_frames)
+        info = {f"reward/{k}": v for k, v in terms.items()}
+        info.update(cost=cost, normal_force=d[:, LP.D_N].copy(), side_force=d[:, LP.D_N_SIDE].copy(),
+                    regime=d[:, LP.D_REGIME].copy(), ref=self.ref_now[:, :2].copy(), along=along, cross=cross,
+                    state=s.copy(), step_log=d.copy(), lost=lost, nonfinite=nonfinite, success=success)
+        return obs, reward, terminated, truncated, info
+
+    def _observe(self, idx: np.ndarray) -> None:
+        """Write the observation rows of envs ``idx`` into ``last_obs``."""
+        sens = self.config.plant.sensor
+        s, o = self.state[idx], self.obs[idx]
+        xy = self.cam[idx, -1]
+        enc = s[:, [LP.S_X_M, LP.S_Y_M, LP.S_PSI, LP.S_THETA_M]]
+        rx, rt = sens.encoder_resolution_x, sens.encoder_resolution_theta
+        if rx > 0:
+            enc[:, :2] = np.round(enc[:, :2] / rx) * rx
+        if rt > 0:
+            enc[:, 2:] = np.round(enc[:, 2:] / rt) * rt
+        o[:, 0:2] = xy
+        o[:, 2:6] = enc
+        o[:, 6:10] = self.ref_now[idx, :4]
+        o[:, -4:] = self.prev_action[idx]
+        o *= self.inv  # the path-frame block is overwritten below with its own scaled values
+        xy_all = self.cam[:, -1].copy()
+        self.observer.compute(xy_all, self.ref_now[:, 4].copy(), o, envs=idx, col0=self.layout.path_col,
+                              scaled=True)
+        self.last_obs[idx] = np.clip(o, -OBS_BOUND, OBS_BOUND)
+
+    def episode_metrics(self, idx) -> dict[str, np.ndarray]:
+        """``METRIC_KEYS`` of envs ``idx``' episodes so far, arrays."""
+        a = self.acc[idx]
+        k = a[:, _K]
+        t = k * self.period
+        span = self.s_goal[idx] - self.s_start[idx]
+        succ = self.success[idx]
+        prog = np.where(succ, 1.0, np.clip((self.along[idx] - self.s_start[idx]) / span, 0.0, 1.0))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return {"Er": np.sqrt(a[:, _E2] / t), "ErMax": a[:, _EMAX].copy(),
+                    "cross_rms": np.sqrt(a[:, _CROSS2] / np.maximum(k, 1.0)), "In": a[:, _N2].copy(),
+                    "NMax": a[:, _NMAX].copy(), "N_rms": np.sqrt(a[:, _N2] / t), "N_side_max": a[:, _NSMAX].copy(),
+                    "side_time": a[:, _STIME].copy(), "progress": prog, "success": succ.astype(np.float64),
+                    "T": t}
