@@ -173,6 +173,24 @@ def test_per_env_gains_equal_separate_runs(name):
     assert both[0] != both[1]
 
 
+@pytest.mark.parametrize("name", ["mode3", "mode3-paper"])
+def test_per_env_load_targets_start_each_env_at_its_own_pose(name):
+    """N* per env (the Figure 9 sweep and a calibration batch give one per env): each env starts at its own N*'s
+    lowest-load pose and runs as it would alone. (Every env used to start at the smallest N*'s pose.)"""
+    from magnav_gym.experiments.rollout import rollout, trial_seeds
+
+    cfg, seeds = {"scenario": {"horizon": 1.0}}, trial_seeds(8, 2)
+    n_star = np.array([0.7e-6, 2.4e-6])
+    pol = make_policy(name, cfg, n_star=n_star)
+    th = pol.reset_options()["theta0"]
+    assert len(th) == 2 and th[0] != th[1]  # two targets, two start tilts
+    both = rollout(pol, cfg, seeds).metrics
+    for i in range(2):
+        alone = rollout(make_policy(name, cfg, n_star=float(n_star[i])), cfg, seeds[i:i + 1]).metrics
+        for k in ("Er", "NMax"):
+            assert both[k][i] == alone[k][0], (k, i)
+
+
 @pytest.mark.parametrize("name", PAPER)
 def test_preset_names_resolve_wherever_a_controller_is_named(name):
     from magnav_gym.experiments.evaluate import evaluate, load_policy

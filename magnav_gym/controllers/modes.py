@@ -87,8 +87,10 @@ class ScriptedPolicy:
         return s
 
     def reset_options(self) -> dict:
-        """Options for ``env.reset`` that start the magnet where this controller wants it."""
-        return {"theta0": self.initial_theta}
+        """Options for ``env.reset`` that start the magnet where this controller wants it (a float, or one
+        tilt per env when the controller's gains are given per env: a list of that length)."""
+        th = np.asarray(self.initial_theta, dtype=float)
+        return {"theta0": float(th) if th.ndim == 0 else th.tolist()}
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         obs = np.asarray(observation, dtype=np.float64)
@@ -197,8 +199,13 @@ class Mode3(_ForceLoop):
         self.n_max = g.n_max * s
         # (F_s, N_s, dtheta_s, dx_s, w_N, w_theta, w_x), docs/model.md §5.4
         self.w = np.array([1e-7 * s, 1e-7 * s, math.radians(5.0), 1e-3, w_n, w_theta, w_x])
-        th0, dx0 = self.map.lowest_load_pose(0.0, float(np.min(self.n_star)), w_n, self.w[0], self.w[1])
-        self.initial_theta = th0
+        # the start-up pose is N*'s own: with N* given per env (a sweep, a calibration batch) each env starts at
+        # the lowest-load pose of its N* (one shared start, the smallest N*'s, made the envs of a batch depend on
+        # each other)
+        stars = np.atleast_1d(self.n_star)
+        poses = {v: self.map.lowest_load_pose(0.0, float(v), w_n, self.w[0], self.w[1])[0] for v in set(stars.tolist())}
+        th0 = np.array([poses[v] for v in stars.tolist()])
+        self.initial_theta = float(th0[0]) if np.ndim(self.n_star) == 0 else th0
         self._out = np.zeros((0, 5))
 
     def _setpoints(self, m, x_hat, v_hat, st):

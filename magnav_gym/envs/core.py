@@ -104,15 +104,27 @@ class _CameraNoise:
         return self.block[idx, pos]
 
 
-def _option(options: dict, key: str, default: float, unit: str, lo: float, hi: float) -> float:
-    """A numeric reset option, checked: finite and in [lo, hi] (a clear error names it, its unit and range)."""
+def _option(options: dict, key: str, default: float, unit: str, lo: float, hi: float, num_envs: int,
+            idx: np.ndarray) -> np.ndarray:
+    """A numeric reset option for the envs ``idx``, checked: finite and in [lo, hi] (a clear error names it, its
+    unit and range). One number for every env, or a sequence of one per env of the batch (``num_envs`` values,
+    read at ``idx``), so that a batch of controllers can start each env where its own controller wants it."""
     if key not in options:
-        return float(default)
+        return np.full(len(idx), float(default))
     v = options[key]
+    if isinstance(v, (list, tuple, np.ndarray)):
+        a = np.asarray(v)
+        if a.shape != (num_envs,) or a.dtype.kind not in "fiu":
+            raise UserInputError(f"reset option {key!r}: one number, or one number per env ({num_envs} values); "
+                                 f"got {a.dtype} of shape {a.shape}")
+        a = a.astype(np.float64)
+        if not (np.all(np.isfinite(a)) and np.all(a >= lo) and np.all(a <= hi)):
+            raise UserInputError(f"reset option {key!r}: every value must be finite and in [{lo:g}, {hi:g}] {unit}")
+        return a[idx]
     if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)) or not math.isfinite(v) \
             or not lo <= v <= hi:
         raise UserInputError(f"reset option {key!r} = {v!r} {unit}: must be a finite number in [{lo:g}, {hi:g}] {unit}")
-    return float(v)
+    return np.full(len(idx), float(v))
 
 
 def episode_streams(seed: int | None) -> tuple[np.random.Generator, np.random.Generator]:
@@ -369,10 +381,11 @@ class MagNavCore:
                              "x0, x_m0, theta0")
         idx = np.asarray(idx, dtype=np.int64).reshape(-1)
         drive = self.base_params.drive
-        theta0 = _option(options, "theta0", cfg.termination.initial_theta, "rad", -math.pi, math.pi)
-        x_m0 = _option(options, "x_m0", 0.0, "m", drive.x_min, drive.x_max)
+        n = self.num_envs
+        theta0 = _option(options, "theta0", cfg.termination.initial_theta, "rad", -math.pi, math.pi, n, idx)
+        x_m0 = _option(options, "x_m0", 0.0, "m", drive.x_min, drive.x_max, n, idx)
         x0 = _option(options, "x0", 0.0, "m", drive.x_min - cfg.termination.lost_distance,
-                     drive.x_max + cfg.termination.lost_distance)
+                     drive.x_max + cfg.termination.lost_distance, n, idx)
         if "perturbation" in options:
             pert = options["perturbation"]
             if not isinstance(pert, dict) or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
@@ -382,7 +395,7 @@ class MagNavCore:
             apply_perturbation(self.base_params, dict(pert))  # raises ParameterError (names the field) now
         ref_option = as_row(options["reference"]) if "reference" in options else None
         perts = []
-        for i, seed in zip(idx.tolist(), seeds):
+        for k, (i, seed) in enumerate(zip(idx.tolist(), seeds)):
             if seed is not None or self._plant_rng[i] is None:
                 self._plant_rng[i], noise_rng = episode_streams(seed)
                 self._noise.start(i, noise_rng)
@@ -404,12 +417,12 @@ class MagNavCore:
             self.params[i] = params
             self.perturbation[i] = pert
             self.reference[i] = ref_row
-            self.state[i] = P.initial_state(params, 1, x0=x0, x_m0=x_m0, theta0=theta0)[0]
+            self.state[i] = P.initial_state(params, 1, x0=x0[k], x_m0=x_m0[k], theta0=theta0[k])[0]
             perts.append(pert)
-        self.command[idx] = (x_m0, theta0)
+        self.command[idx] = np.column_stack([x_m0, theta0])
         self.prev_action[idx] = 0.0
         if cfg.action.mode == "absolute":
-            self.prev_action[idx] = (x_m0 / cfg.action.x_range, theta0 / cfg.action.theta_range)
+            self.prev_action[idx] = np.column_stack([x_m0 / cfg.action.x_range, theta0 / cfg.action.theta_range])
         self._set_sensing(idx, [self.params[i] for i in idx.tolist()])
         self.diag[idx] = 0.0
         self.frame[idx] = 0
