@@ -58,4 +58,5 @@ def register_envs() -> None:
     for env_id, (config, steps) in LUMEN_TASKS.items():
         if env_id not in gym.registry:
             gym.register(id=env_id, entry_point="magnav_gym.envs.lumen_env:MagNavLumenEnv",
+                         vector_entry_point="magnav_gym.envs.lumen_vector_env:MagNavLumenVectorEnv",
                          max_episode_steps=steps, kwargs={"config": config})

@@ -271,3 +271,59 @@ def test_leaving_the_lumen_by_its_open_end_is_lost():
     s = info["state"]
     assert te and info["lost"] and info["along"] < 0.0
     assert math.hypot(s[LP.S_X] - s[LP.S_X_M], s[LP.S_Y] - s[LP.S_Y_M]) < 0.02  # not lost by distance
+
+
+SHORT = {"task.family": "arc", "task.reference.kind": "sine", "task.horizon": 0.5}  # 15-frame episodes
+
+
+@pytest.mark.parametrize("mode", ["NextStep", "SameStep"])
+def test_vector_env_equals_single_envs_across_autoreset(mode):
+    from gymnasium.vector import AutoresetMode
+
+    from magnav_gym.envs.lumen_vector_env import MagNavLumenVectorEnv
+
+    n = 3
+    vec = MagNavLumenVectorEnv(n, overrides=SHORT, autoreset_mode=mode)
+    singles = [MagNavLumenEnv(overrides=SHORT) for _ in range(n)]
+    vo, _ = vec.reset(seed=10)
+    for i, e in enumerate(singles):
+        assert np.array_equal(vo[i], e.reset(seed=10 + i)[0])
+    rng = np.random.default_rng(0)
+    pending = np.zeros(n, dtype=bool)
+    ends = 0
+    for _ in range(40):
+        act = rng.uniform(-1, 1, (n, 4)).astype(np.float32)
+        vo, vr, vt, vtr, vinfo = vec.step(act)
+        for i, e in enumerate(singles):
+            if pending[i]:  # NEXT_STEP: this step is env i's reset
+                o, _ = e.reset()
+                assert np.array_equal(vo[i], o) and vr[i] == 0.0 and not (vt[i] or vtr[i])
+                pending[i] = False
+                continue
+            o, r, te, tr, info = e.step(act[i])
+            assert vr[i] == r and vt[i] == te and vtr[i] == tr
+            if te or tr:
+                ends += 1
+                assert vinfo["_metrics"][i]
+                assert all(vinfo["metrics"][k][i] == v or (np.isnan(v) and np.isnan(vinfo["metrics"][k][i]))
+                           for k, v in info["metrics"].items())
+                if mode == AutoresetMode.SAME_STEP.value:
+                    assert np.array_equal(vinfo["final_obs"][i], o)
+                    assert np.array_equal(vo[i], e.reset()[0])
+                else:
+                    assert np.array_equal(vo[i], o)
+                    pending[i] = True
+            else:
+                assert np.array_equal(vo[i], o)
+    assert ends >= n  # every env went through at least one autoreset
+
+
+def test_make_vec_builds_the_native_vector_env():
+    vec = gym.make_vec("MagNav-Lumen-Arc-v0", num_envs=2, vectorization_mode="vector_entry_point")
+    obs, _ = vec.reset(seed=0)
+    assert obs.shape == (2, vec.single_observation_space.shape[0])
+    obs, r, te, tr, info = vec.step(np.zeros((2, 4), np.float32))
+    assert r.shape == (2,) and np.all(np.isfinite(obs)) and info["_reward/tracking"].all()
+    assert vec.get_attr("lumens")[0] is not vec.get_attr("lumens")[1]
+    with pytest.raises(UserInputError, match="non-finite"):
+        vec.step(np.full((2, 4), np.nan))

@@ -10,11 +10,13 @@ from __future__ import annotations
 
 import math
 
+import numba as nb
 import numpy as np
 
 from ..params import UserInputError, force_scale
 from ..physics import lumen_plant as LP
 from ..physics.lumen_geometry import Lumen, draw_lumen, path_point, reference_point
+from ..physics.reference import REFERENCE_FIELDS
 from .core import episode_streams
 from .lumen_config import LumenEnvConfig
 from .lumen_observation import LumenObserver, PathLayout, PathObservationParams
@@ -41,6 +43,20 @@ _TAIL = tuple((f"prev_action_{k}", "-", 1.0, "the last (clipped) action") for k 
 
 # accumulator columns of the episode metrics
 _E2, _EMAX, _N2, _NMAX, _NS2, _NSMAX, _STIME, _CROSS2, _K = range(9)
+NOISE_BLOCK = 512  # camera frames of noise drawn at once from an env's noise stream
+
+
+@nb.njit(cache=True)
+def _reference_batch(rows, t, points, tangents, n_points, ds, out):
+    """out[i] = (x*, y*, vx*, vy*, s*) of env i at time t[i] on its route (the plant's padded centrelines)."""
+    for i in range(rows.shape[0]):
+        m = n_points[i]
+        x, y, vx, vy, sv = reference_point(rows[i], t[i], points[i, :m], tangents[i, :m], ds[i])
+        out[i, 0] = x
+        out[i, 1] = y
+        out[i, 2] = vx
+        out[i, 3] = vy
+        out[i, 4] = sv
 
 
 class LumenLayout:
@@ -111,6 +127,9 @@ class LumenCore:
         self.s_start, self.s_goal = np.zeros(n), np.ones(n)
         self.route_length, self.goal = np.ones(n), np.zeros((n, 2))
         self.rows: list = [None] * n
+        self.row_arr = np.zeros((n, len(REFERENCE_FIELDS)))
+        self._nblock = np.zeros((n, NOISE_BLOCK, 2))
+        self._npos = np.zeros(n, dtype=np.int64)
         self.lumens: list = [None] * n
         self.arrays: list = [None] * n
         self.noise: list = [None] * n
@@ -155,7 +174,10 @@ class LumenCore:
         self.state[i] = LP.initial_state(self.params, 1, (x0, y0), magnet0)[0]
         self.command[i] = magnet0
         self.prev_action[i] = np.clip(self.command[i] / self.range, -1.0, 1.0)
-        self.cam[i] = np.array([x0, y0]) + pp.sensor.position_noise * noise_rng.standard_normal(2)
+        self.row_arr[i] = row
+        self._nblock[i] = noise_rng.standard_normal((NOISE_BLOCK, 2))
+        self._npos[i] = 1
+        self.cam[i] = np.array([x0, y0]) + pp.sensor.position_noise * self._nblock[i, 0]
         self.frame[i] = 0
         self.acc[i] = 0.0
         self.along[i] = s0
@@ -205,9 +227,8 @@ class LumenCore:
         cfg, rw, n = self.config, self.config.reward, self.n
         t1 = (self.frame + 1) * self.period
         self.ref[:, :4] = self.ref_now[:, :4]
-        for i in range(n):
-            self.ref_now[i] = reference_point(self.rows[i], t1[i], self.arrays[i].target_points,
-                                              self.arrays[i].target_tangents, self.arrays[i].target_ds)
+        b = self.plant_lumen
+        _reference_batch(self.row_arr, t1, b.points, b.tangents, b.n_points, b.ds, self.ref_now)
         self.ref[:, 4:] = self.ref_now[:, :4]
         LP.advance(self.state, self.command, self.packed, self.lpacked, self.ref, self.tables, self.plant_lumen,
                    self.substeps, self.substep, self.diag)
@@ -217,8 +238,12 @@ class LumenCore:
         ok = ~nonfinite
         sigma = cfg.plant.sensor.position_noise
         self.cam[ok, 1:] = self.cam[ok, :-1].copy()
-        for i in np.flatnonzero(ok):
-            self.cam[i, 0] = s[i, [LP.S_X, LP.S_Y]] + sigma * self.noise[i].standard_normal(2)
+        for i in np.flatnonzero(ok & (self._npos >= NOISE_BLOCK)):
+            self._nblock[i] = self.noise[i].standard_normal((NOISE_BLOCK, 2))
+            self._npos[i] = 0
+        iok = np.flatnonzero(ok)
+        self.cam[iok, 0] = s[iok][:, [LP.S_X, LP.S_Y]] + sigma * self._nblock[iok, self._npos[iok]]
+        self._npos[iok] += 1
         n_s = self.n_s
         with np.errstate(invalid="ignore"):
             side_rms = np.sqrt(np.maximum(d[:, LP.D_N_SIDE2_INT], 0.0) / T)

@@ -138,10 +138,11 @@ _DOC = r"""
 
     ## Version History
 
-    * v0: initial release. Not yet (issue 23): a native vector env (``vector_entry_point``), the paper's
-      modes 2 and 3 generalised to the path and the MPPI baseline (mode 1 is ``controllers.lumen_modes``),
-      parameter randomisation and latency randomisation per episode, the side walls of the non-target
-      branches (the plant has one channel), speed benchmarks of this env.
+    * v0: initial release; the native vector env ``envs.lumen_vector_env.MagNavLumenVectorEnv``
+      (``gym.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point")``, the same ``LumenCore``).
+      Not yet (issue 23): the paper's modes 2 and 3 generalised to the path and the MPPI baseline (mode 1 is
+      ``controllers.lumen_modes``), parameter and latency randomisation per episode, walls for the
+      non-target branches (the plant has the route's channel only), speed benchmarks of this env, the README.
     """
 
 
