@@ -138,6 +138,9 @@ def main(argv: list[str] | None = None) -> int:
     rp.add_argument("--resume", action="store_true", help="continue an interrupted run (--out or the latest)")
     rp.add_argument("--out", default=None, help="results folder (default results/reproduce-<time>)")
     rp.add_argument("--trials", type=int, default=None, help="Monte Carlo trials per mode (default 500)")
+    rp.add_argument("--seed", type=int, default=None,
+                    help="Monte Carlo seed of Tables 5, 2 and 6 (default 7, the paper's); another seed measures the "
+                         "controllers on trials their gains were never tuned on")
     rp.add_argument("--controllers", choices=("ours", "paper", "both"), default=None,
                     help="controller set: ours (mode1/2/3, the project's improved baselines; the default of a new "
                          "run), paper (mode1-paper/2-paper/3-paper, as the paper describes them) or both side by "
@@ -282,7 +285,8 @@ def _dispatch(args) -> None:
         if args.trials is not None and not 2 <= args.trials <= 100_000:
             raise UserInputError(f"--trials {args.trials}: need 2..100000 (at least 2 for the statistics)")
         reproduce(args.out, quick=args.quick, resume=args.resume, trials=args.trials, backend=args.backend,
-                  address=args.address, controllers=args.controllers, learned=not args.no_learned)
+                  address=args.address, controllers=args.controllers, learned=not args.no_learned,
+                  seed=args.seed)
     elif args.cmd == "train":
         from magnav_agents.train import train
 

@@ -189,3 +189,40 @@ def test_target_fit_recovers_a_hidden_controller_gain(tmp_path):
     assert pol.gains.k_p == pytest.approx(rep["fitted"][key]) and pol.gains.n_star == preset.n_star
     assert "controller" not in (out / "calibrated.yaml").read_text().split("\n", 2)[2]
     make_config(out / "calibrated.yaml")  # the plant file stays an env config
+
+
+def test_another_monte_carlo_seed_is_recorded_resumed_and_checked(tmp_path, monkeypatch):
+    """--seed: the Monte Carlo stages draw other trials (the presets on trials their gains never saw); the
+    seed is recorded, the folder resumes with it and refuses another; a folder without one is seed 7's."""
+    from magnav_gym.experiments import reproduce as R
+    from magnav_gym.experiments.rollout import trial_seeds
+    from magnav_gym.fileio import record_output
+
+    calls = []
+
+    def fake_mc(run, tag, overrides, n, seed, *a, **k):
+        calls.append((tag, seed))
+        raise KeyboardInterrupt  # stop before any rollout: only the wiring is tested here
+
+    monkeypatch.setattr(R, "_monte_carlo", fake_mc)
+    monkeypatch.setattr(R, "_table4", lambda *a, **k: {"metrics": {}, "traces": {}, "overrides": {}})
+    with pytest.raises(KeyboardInterrupt):
+        R.reproduce(str(tmp_path / "s8"), quick=True, trials=4, progress=False, quiet=True, seed=8)
+    assert calls == [("mc", 8)]
+    settings = json.loads((tmp_path / "s8" / "settings.json").read_text())
+    assert settings["seed"] == 8
+    run_yaml = (tmp_path / "s8" / "run.yaml").read_text()
+    assert "monte_carlo_seed: 8" in run_yaml and str(trial_seeds(8, 4)[0]) in run_yaml
+    with pytest.raises(UserInputError, match="--seed 8, not 7"):
+        R.reproduce(str(tmp_path / "s8"), resume=True, seed=7, progress=False, quiet=True)
+    with pytest.raises(KeyboardInterrupt):
+        R.reproduce(str(tmp_path / "s8"), resume=True, progress=False, quiet=True)
+    assert calls[-1] == ("mc", 8)
+    with pytest.raises(UserInputError, match="non-negative integer"):
+        R.reproduce(str(tmp_path / "neg"), seed=-1, progress=False, quiet=True)
+    assert not (tmp_path / "neg").exists()
+    old = tmp_path / "old"
+    old.mkdir()
+    record_output(old, "reproduce", {"quick": True, "trials": 4})  # a run from before the option: seed 7
+    with pytest.raises(UserInputError, match="--seed 7, not 9"):
+        R.reproduce(str(old), resume=True, seed=9, progress=False, quiet=True)

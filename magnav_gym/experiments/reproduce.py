@@ -48,6 +48,7 @@ MODES = ("mode1", "mode2", "mode3")
 CONTROLLER_SETS = {"ours": MODES, "paper": ("mode1-paper", "mode2-paper", "mode3-paper")}  # docs/model.md §5.8
 CONTROLLER_CHOICES = ("ours", "paper", "both")
 SET_PREFIX = {"ours": "", "paper": "paper/"}  # where a set's stage data and figures live in the run folder
+PAPER_SEED = 7  # the Monte Carlo seed of the paper's Sec. 4.1 (Tables 5, 2, 6)
 GOAL_TOL = 0.15  # issue 22's goal: within 15 % of the paper's figure
 METRICS4 = ("Er", "ErMax", "In", "NMax")
 UNIT = DISPLAY
@@ -348,24 +349,31 @@ def latest_run(root: Path = Path("results")) -> Path | None:
 def reproduce(out: str | None = None, quick: bool = False, resume: bool = False, progress: bool = True,
               trials: int | None = None, quiet: bool = False, _stop_after_chunks: int | None = None,
               backend: str = "local", address: str | None = None, controllers: str | None = None,
-              learned: bool = True) -> Path:
+              learned: bool = True, seed: int | None = None) -> Path:
     """Regenerate Tables 2, 4, 5, 6 and Figures 6-10 into ``out`` (a new folder by default). ``backend``:
     where the work units run (``execution.py``: "local" in this process, or "ray" on a cluster at
     ``address`` or a local Ray instance); the results and files are the same either way. ``controllers``:
     ``ours`` (the default of a new run), ``paper`` or ``both`` (module docstring); on ``resume`` the run's
-    own set, and another one is refused. ``learned=False`` skips the shipped learned controllers' stage."""
+    own set, and another one is refused. ``learned=False`` skips the shipped learned controllers' stage.
+    ``seed``: the Monte Carlo seed of Tables 5, 2 and 6 (default 7, the paper's); another seed measures the
+    same controllers on trials their gains were never tuned on (Table 4 and Figure 9 run the nominal plant
+    and keep seed 7's first trial)."""
     from .execution import make_backend
 
     if controllers is not None:
         controller_sets(controllers)  # a clear error before anything is claimed
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
+        raise UserInputError(f"--seed {seed!r}: a non-negative integer (the paper's Monte Carlo seed is 7)")
     be = make_backend(backend, address)
     try:
-        return _reproduce(out, quick, resume, progress, trials, quiet, _stop_after_chunks, be, controllers, learned)
+        return _reproduce(out, quick, resume, progress, trials, quiet, _stop_after_chunks, be, controllers, learned,
+                          seed)
     finally:
         be.shutdown()
 
 
-def _reproduce(out, quick, resume, progress, trials, quiet, _stop_after_chunks, backend, controllers, learned) -> Path:
+def _reproduce(out, quick, resume, progress, trials, quiet, _stop_after_chunks, backend, controllers, learned,
+               seed=None) -> Path:
     from ..fileio import check_resumable, discard_unused_outputs, output_dir, read_output_record, record_output
 
     with discard_unused_outputs():
@@ -375,9 +383,12 @@ def _reproduce(out, quick, resume, progress, trials, quiet, _stop_after_chunks, 
             settings = {"quick": bool(quick), "trials": trials}
             if controllers != "ours":  # a run of the default set keeps the record it had before the option
                 settings["controllers"] = controllers
+            if seed is not None and seed != PAPER_SEED:  # likewise a run at the paper's seed
+                settings["seed"] = seed
             path = output_dir(out, f"reproduce{'-quick' if quick else ''}", command="reproduce",
                               settings=settings, offers=("--resume",))
-            return _stages(path, quick, trials, progress, quiet, _stop_after_chunks, backend, controllers, learned)
+            return _stages(path, quick, trials, progress, quiet, _stop_after_chunks, backend, controllers, learned,
+                           PAPER_SEED if seed is None else seed)
         path = Path(out) if out else latest_run()
         if path is None or not path.is_dir():
             raise FileNotFoundError(f"--resume: no results folder {out or 'results/reproduce-*'} to resume; "
@@ -393,6 +404,8 @@ def _reproduce(out, quick, resume, progress, trials, quiet, _stop_after_chunks, 
                 was = {"quick": bool(meta["quick"]), "trials": int(meta["trials"])}
                 if meta.get("controllers", "ours") != "ours":
                     was["controllers"] = meta["controllers"]
+                if meta.get("seed", PAPER_SEED) != PAPER_SEED:
+                    was["seed"] = int(meta["seed"])
             except (OSError, ValueError, KeyError, TypeError):
                 raise FileNotFoundError(f"--resume: {path} has no readable settings.json: it is not a reproduce "
                                         "folder, or it was cut off before its first file; run again without "
@@ -400,6 +413,10 @@ def _reproduce(out, quick, resume, progress, trials, quiet, _stop_after_chunks, 
         if trials is not None and trials != was.get("trials"):
             raise UserInputError(f"--resume: {path} was started with --trials {was.get('trials')}, not {trials}: "
                                  "resume without --trials, or start a new run with another --out")
+        was_seed = int(was.get("seed", PAPER_SEED))
+        if seed is not None and seed != was_seed:
+            raise UserInputError(f"--resume: {path} was started with --seed {was_seed}, not {seed}: resume without "
+                                 "--seed, or start a new run with another --out")
         if quick and not was.get("quick"):
             raise UserInputError(f"--resume: {path} is a full run; resume it without --quick")
         was_sets = was.get("controllers", "ours")
@@ -410,11 +427,11 @@ def _reproduce(out, quick, resume, progress, trials, quiet, _stop_after_chunks, 
             record_output(path, "reproduce", was)
         output_dir(path, "reproduce", command="reproduce", settings=was, resume=True)  # checks the code version
         return _stages(path, bool(was.get("quick")), int(was["trials"]), progress, quiet, _stop_after_chunks,
-                       backend, was_sets, learned)
+                       backend, was_sets, learned, was_seed)
 
 
 def _stages(path: Path, quick: bool, trials: int, progress, quiet, _stop_after_chunks, backend,
-            controllers: str = "ours", learned_stage: bool = True) -> Path:
+            controllers: str = "ours", learned_stage: bool = True, seed: int = 7) -> Path:
     from ..controllers.gains import gains_record, load_preset
 
     run = ResultsDir(path)
@@ -422,23 +439,23 @@ def _stages(path: Path, quick: bool, trials: int, progress, quiet, _stop_after_c
     sets = controller_sets(controllers)
     if not run.has("settings.json"):
         extra = {} if controllers == "ours" else {"controllers": controllers}
-        run.text("settings.json", json.dumps({"quick": quick, "trials": trials, **extra, "seed": 7, "chunk": chunk,
+        run.text("settings.json", json.dumps({"quick": quick, "trials": trials, **extra, "seed": seed, "chunk": chunk,
                                               "versions": versions()}, indent=2))
-        write_run_record(path, make_config(), {"monte_carlo_seed": 7, "trials_per_mode": trials,
-                                               "trial_seeds": trial_seeds(7, trials), **extra,
+        write_run_record(path, make_config(), {"monte_carlo_seed": seed, "trials_per_mode": trials,
+                                               "trial_seeds": trial_seeds(seed, trials), **extra,
                                                "gains": {m: gains_record(load_preset(m))
                                                          for s in sets for m in CONTROLLER_SETS[s]}})
-    res = {s: _run_set(run, s, quick, trials, chunk, progress, _stop_after_chunks, backend) for s in sets}
+    res = {s: _run_set(run, s, quick, trials, chunk, progress, _stop_after_chunks, backend, seed) for s in sets}
     one = controllers == "ours"
     if one:
         r = res["ours"]
         md = [f"# magnav reproduce{' (quick)' if quick else ''}", "",
-              f"Monte Carlo: {trials} trials per mode, seed 7; profile P; one parameter set and one set of gains.",
+              f"Monte Carlo: {trials} trials per mode, seed {seed}; profile P; one parameter set and one set of gains.",
               "Relative differences are ours / paper - 1. Figures: " + ", ".join(r["figures"]) + ".", ""]
         md += _set_md(r, trials, "##", "ours")
     else:
         md = [f"# magnav reproduce{' (quick)' if quick else ''}: controller sets {', '.join(sets)}", "",
-              f"Monte Carlo: {trials} trials per mode, seed 7; profile P; one parameter set, and one set of gains "
+              f"Monte Carlo: {trials} trials per mode, seed {seed}; profile P; one parameter set, and one set of gains "
               "per controller set (docs/model.md §5.8): `ours` = mode1 / mode2 / mode3, the project's improved "
               "baselines (R_x with E6's feed-forward); `paper` = mode1-paper / mode2-paper / mode3-paper, the "
               "controllers as the paper's text describes them (feedback on the measured error alone), gains in "
@@ -494,14 +511,15 @@ def _stages(path: Path, quick: bool, trials: int, progress, quiet, _stop_after_c
     return path
 
 
-def _run_set(run: ResultsDir, name: str, quick: bool, trials: int, chunk: int, progress, stop_after, backend) -> dict:
+def _run_set(run: ResultsDir, name: str, quick: bool, trials: int, chunk: int, progress, stop_after, backend,
+             seed: int = 7) -> dict:
     """One controller set's stages and everything its report says (tables, tests, checks, goal, figures)."""
     from scipy.stats import spearmanr
 
     modes, prefix = CONTROLLER_SETS[name], SET_PREFIX[name]
     t4 = _table4(run, progress, backend, modes, prefix)
-    mc = _monte_carlo(run, f"{prefix}mc", {}, trials, 7, chunk, progress, stop_after, backend, modes)
-    shear = _monte_carlo(run, f"{prefix}shear", {"plant.fluid.shear_thinning": True}, trials, 7, chunk, progress,
+    mc = _monte_carlo(run, f"{prefix}mc", {}, trials, seed, chunk, progress, stop_after, backend, modes)
+    shear = _monte_carlo(run, f"{prefix}shear", {"plant.fluid.shear_thinning": True}, trials, seed, chunk, progress,
                          stop_after, backend, modes)
     pareto = _pareto(run, quick, progress, backend, modes[2], prefix)
 
