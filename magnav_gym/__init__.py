@@ -13,27 +13,44 @@ from .registration import ENV_ID, register_envs  # noqa: E402
 __version__ = "0.2.0"
 
 
+# Beyond the kernel sources (every one of which counts), the files that decide numerical results: parameter
+# and config defaults, scenarios, metrics, the envs, controllers, and how experiments roll out; and the YAML
+# files those read (gains, env presets, tasks, the benchmark suite, lumens).
+RESULT_SOURCES = ("params.py", "config.py", "scenarios.py", "metrics.py", "envs/*.py", "physics/*.py",
+                  "controllers/*.py", "experiments/rollout.py", "experiments/units.py")
+RESULT_CONFIGS = ("controllers/*.yaml", "env/*.yaml", "tasks/*.yaml", "lumen_tasks/*.yaml", "lumens/*.yaml",
+                  "benchmark.yaml")
+
+
+def result_sources() -> dict:
+    """The files ``code_version`` hashes, relative: {"package": [under magnav_gym/], "configs": [under the
+    config root]}; the package list is a superset of the kernel cache's (``_kernel_cache.kernel_sources``)."""
+    from pathlib import Path
+
+    from ._kernel_cache import kernel_sources
+    from .config import config_root
+
+    root, croot = Path(__file__).resolve().parent, config_root()
+    pkg = set(kernel_sources(root)) | {p.relative_to(root).as_posix() for g in RESULT_SOURCES for p in root.glob(g)}
+    cfg = {p.relative_to(croot).as_posix() for g in RESULT_CONFIGS for p in croot.glob(g)}
+    return {"package": sorted(pkg), "configs": sorted(cfg)}
+
+
 def code_version() -> str:
-    """The package version plus a hash of the sources that decide numerical results (physics, env core,
-    references, parameters, controllers and their gains files, metrics): stored with cached results, so that
-    results computed by other code are recomputed instead of mixed in."""
+    """The package version plus a hash of the sources that decide numerical results (``result_sources``):
+    stored with cached results and output records, so that results computed by other code, or under other
+    defaults, are recomputed instead of mixed in, and a ``--resume`` across such a change is refused."""
     import hashlib
     from pathlib import Path
 
+    from ._kernel_cache import files_hash
     from .config import config_root
 
-    root = Path(__file__).resolve().parent
-    h = hashlib.sha1()
-    for rel in sorted(["params.py", "scenarios.py", "metrics.py", "envs/core.py", "envs/spaces.py", "envs/reward.py",
-                       *(f"physics/{p.name}" for p in (root / "physics").glob("*.py")),
-                       *(f"controllers/{p.name}" for p in (root / "controllers").glob("*.py"))]):
-        h.update(rel.encode())
-        h.update((root / rel).read_bytes())
-    for p in sorted((config_root() / "controllers").glob("*.yaml")):  # the scripted controllers' gains
-        h.update(p.name.encode())
-        h.update(p.read_bytes())
-    return f"{__version__}+{h.hexdigest()[:12]}"
+    src = result_sources()
+    h = files_hash(Path(__file__).resolve().parent, src["package"]) + files_hash(config_root(), src["configs"])
+    return f"{__version__}+{hashlib.sha1(h.encode()).hexdigest()[:12]}"
+
 
 register_envs()
 
-__all__ = ["ENV_ID", "__version__", "code_version", "register_envs"]
+__all__ = ["ENV_ID", "__version__", "code_version", "register_envs", "result_sources"]

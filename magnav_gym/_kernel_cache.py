@@ -17,15 +17,26 @@ _ROOT = Path(__file__).resolve().parent
 STAMP = "magnav_kernels.sha1"  # in <root>/__pycache__/
 
 
+def kernel_sources(root: Path = _ROOT) -> list[str]:
+    """The source files of ``root`` (relative, posix) that define a numba kernel."""
+    return sorted(p.relative_to(root).as_posix() for p in root.rglob("*.py")
+                  if p.name != "_kernel_cache.py" and b"njit(" in p.read_bytes())
+
+
+def files_hash(root: Path, rels) -> str:
+    """sha1 over the files ``rels`` under ``root``, names and contents, in sorted order: the one hash function
+    behind both the kernel cache's stamp and ``magnav_gym.code_version`` (so the two cannot disagree on how a
+    file counts)."""
+    h = hashlib.sha1()
+    for rel in sorted(set(rels)):
+        h.update(str(rel).encode())
+        h.update((root / rel).read_bytes())
+    return h.hexdigest()
+
+
 def sources_hash(root: Path = _ROOT) -> str:
     """sha1 over every source file of ``root`` that defines a numba kernel (names and contents)."""
-    h = hashlib.sha1()
-    for p in sorted(root.rglob("*.py")):
-        text = p.read_bytes()
-        if p.name != "_kernel_cache.py" and b"njit(" in text:
-            h.update(str(p.relative_to(root)).encode())
-            h.update(text)
-    return h.hexdigest()
+    return files_hash(root, kernel_sources(root))
 
 
 def invalidate_stale_cache(root: Path = _ROOT) -> bool:

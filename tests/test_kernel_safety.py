@@ -113,3 +113,35 @@ def test_a_changed_kernel_source_invalidates_the_whole_numba_cache(tmp_path):
     assert not invalidate_stale_cache(tmp_path)  # a file without kernels does not count
     kernel.write_text("@nb.njit(cache=True)\ndef f(x):\n    return 2 * x\n")
     assert invalidate_stale_cache(tmp_path) and not (caller / "core._step-1.py311.nbi").exists()
+
+
+def test_code_version_counts_every_kernel_source_and_the_config_defaults(tmp_path, monkeypatch):
+    """One hash function behind both the kernel cache and code_version (the key of cached results and of
+    --resume): every file that invalidates the kernels also changes code_version, and so does a default in
+    config.py, which has no kernel (issue 25 §4: a changed default did not invalidate a resumed reproduce)."""
+    import shutil
+
+    import magnav_gym
+    from magnav_gym import _kernel_cache as K
+
+    pkg = Path(magnav_gym.__file__).resolve().parent
+    src = magnav_gym.result_sources()
+    assert set(K.kernel_sources(pkg)) <= set(src["package"])
+    assert {"config.py", "params.py", "physics/plant.py", "envs/core.py"} <= set(src["package"])
+    assert {"controllers/mode3.yaml", "benchmark.yaml"} <= set(src["configs"])
+    assert K.sources_hash(pkg) == K.files_hash(pkg, K.kernel_sources(pkg))
+
+    copy = tmp_path / "magnav_gym"
+    for rel in src["package"]:
+        (copy / rel).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy(pkg / rel, copy / rel)
+    monkeypatch.setattr(magnav_gym, "__file__", str(copy / "__init__.py"))
+    before = magnav_gym.code_version()
+    kernels_before = K.sources_hash(copy)
+    with open(copy / "config.py", "a") as f:
+        f.write("\n# a changed default\n")
+    assert magnav_gym.code_version() != before and K.sources_hash(copy) == kernels_before
+    changed = magnav_gym.code_version()
+    with open(copy / "physics" / "plant.py", "a") as f:
+        f.write("\n# a changed kernel file\n")
+    assert K.sources_hash(copy) != kernels_before and magnav_gym.code_version() != changed
