@@ -46,9 +46,37 @@ def code_version() -> str:
     from ._kernel_cache import files_hash
     from .config import config_root
 
+    import os
+
+    root, croot = Path(__file__).resolve().parent, config_root()
+    # asked for at every cached-result read and write: recomputed when one of its files or a folder holding
+    # them changes (within a process the loaded code is fixed; the YAML files are read at run time)
+    was = _VERSION_CACHE.get((root, croot))
+    if was is not None and was[0] == _stat_key(was[1]):
+        return was[2]
     src = result_sources()
-    h = files_hash(Path(__file__).resolve().parent, src["package"]) + files_hash(config_root(), src["configs"])
-    return f"{__version__}+{hashlib.sha1(h.encode()).hexdigest()[:12]}"
+    h = files_hash(root, src["package"]) + files_hash(croot, src["configs"])
+    version = f"{__version__}+{hashlib.sha1(h.encode()).hexdigest()[:12]}"
+    files = [os.path.join(root, r) for r in src["package"]] + [os.path.join(croot, r) for r in src["configs"]]
+    files += sorted({os.path.dirname(f) for f in files})
+    _VERSION_CACHE[(root, croot)] = (_stat_key(files), files, version)
+    return version
+
+
+def _stat_key(files: list) -> tuple:
+    import os
+
+    out = []
+    for f in files:
+        try:
+            st = os.stat(f)
+            out.append((st.st_mtime_ns, st.st_size))
+        except OSError:
+            out.append(None)
+    return tuple(out)
+
+
+_VERSION_CACHE: dict = {}
 
 
 register_envs()
