@@ -131,3 +131,75 @@ def test_configs_and_overrides_from_python_are_checked_the_same_way():
         make_config(overrides={"reward.lost_weight": -1.0})
     with pytest.raises(UserInputError, match="num_envs = 0"):
         MagNavVectorEnv(0)
+
+
+# ------------------------------------------------------------------ issue 25 §5: bad input that ended in a traceback
+def _one_line(capsys, argv, match):
+    """``magnav argv``: exit 2 and one stderr line (no traceback) that contains ``match``."""
+    rc = main(argv)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and err[0].startswith("magnav: error:"), err
+    assert match in err[0], err[0]
+    return err[0]
+
+
+def _calibration_spec(tmp_path, log, old=None, new=None):
+    from magnav_gym.experiments.calibrate import example_spec
+
+    text = example_spec().read_text().replace("base: tasks/bench.yaml", "base: bench")
+    text = text.replace("log: example_log.csv", f"log: {log}")
+    if old is not None:
+        assert old in text
+        text = text.replace(old, new)
+    spec = tmp_path / "spec.yaml"
+    spec.write_text(text)
+    return spec
+
+
+@pytest.mark.parametrize("kind, match", [
+    ("binary", "not UTF-8 text (byte 0)"),  # was UnicodeDecodeError
+    ("utf16", "not UTF-8 text (a UTF-16 file)"),  # was UnicodeDecodeError
+    ("nul", "holds NUL bytes"),
+])
+def test_calibrate_refuses_a_log_that_is_not_utf8_text(kind, match, tmp_path, capsys, monkeypatch):
+    from magnav_gym.experiments.calibrate import example_spec
+
+    monkeypatch.chdir(tmp_path)
+    csv = (example_spec().parent / "example_log.csv").read_text()
+    log = tmp_path / "log.csv"
+    if kind == "binary":
+        log.write_bytes(bytes([0xFA, 0x00, 0xC3, 0x28]) * 300)
+    elif kind == "utf16":
+        log.write_text(csv, encoding="utf-16")
+    else:
+        log.write_bytes(b"\x00" * 1000)
+    spec = _calibration_spec(tmp_path, log)
+    _one_line(capsys, ["calibrate", str(spec), "--out", "cal"], match)
+    assert not (tmp_path / "cal").exists()
+
+
+def test_calibrate_refuses_a_log_larger_than_its_bound(tmp_path, monkeypatch):
+    import magnav_gym.experiments.calibrate as C
+
+    log = tmp_path / "log.csv"
+    log.write_text((C.example_spec().parent / "example_log.csv").read_text())
+    C.read_log(log)  # the shipped example is within the bound
+    monkeypatch.setattr(C, "MAX_LOG_BYTES", 1000)
+    with pytest.raises(UserInputError, match=r"bytes, more than the 1000 a log may have"):
+        C.read_log(log)
+
+
+@pytest.mark.parametrize("old, new, match", [
+    ("x_cam: 5.0e-5", "x_cam: .inf", "noise: finite positive levels"),  # was scipy's "bounds should be finite"
+    ("x_cam: 5.0e-5", "x_cam: true", "noise: finite positive levels"),
+    ("noise: {x_cam: 5.0e-5, x_m: 1.0e-5, theta_m: 1.0e-3}", "noise: 5", "noise = 5: a mapping"),
+    ("lower: 0.05", "lower: abc", "free[0].lower = 'abc': a number"),  # was ValueError from float()
+    ("lower: 0.05", "lower: [1]", "free[0].lower = [1]: a number"),
+])
+def test_calibrate_refuses_a_spec_with_unusable_numbers(old, new, match, tmp_path, capsys, monkeypatch):
+    from magnav_gym.experiments.calibrate import example_spec
+
+    monkeypatch.chdir(tmp_path)
+    spec = _calibration_spec(tmp_path, example_spec().parent / "example_log.csv", old, new)
+    _one_line(capsys, ["calibrate", str(spec), "--out", "cal"], match)
+    assert not (tmp_path / "cal").exists()

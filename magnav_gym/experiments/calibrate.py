@@ -97,12 +97,32 @@ class RunLog:
         return len(self.t)
 
 
+# ~230 k rows of full-precision numbers (~2 h at 30 Hz): a log is parsed whole and replayed whole by every
+# candidate plant of a DE generation, so its size bounds what the fit allocates
+MAX_LOG_BYTES = 32 * 2**20
+
+
 def read_log(path: str | Path) -> RunLog:
-    """A log in the format of the module docstring, checked (columns, finite values, uniform time)."""
+    """A log in the format of the module docstring, checked (size, UTF-8 text, columns, finite values,
+    uniform time)."""
     p = Path(path)
     if not p.is_file():
         raise FileNotFoundError(f"log {str(p)!r} not found")
-    lines = [ln for ln in p.read_text(encoding="utf-8").splitlines() if ln.strip() and not ln.startswith("#")]
+    if p.stat().st_size > MAX_LOG_BYTES:
+        raise UserInputError(f"{p}: {p.stat().st_size} bytes, more than the {MAX_LOG_BYTES} a log may have (about "
+                             "2 h at 30 Hz); calibrate on a shorter section of the run")
+    raw = p.read_bytes()
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        utf16 = raw[:2] in (b"\xff\xfe", b"\xfe\xff")
+        raise UserInputError(f"{p}: not UTF-8 text ({'a UTF-16 file' if utf16 else f'byte {exc.start}'}): the log "
+                             "is a CSV text file (the format of `magnav calibrate --example`); save it as UTF-8 "
+                             "CSV") from None
+    if "\x00" in text:
+        raise UserInputError(f"{p}: holds NUL bytes, so it is a binary file, not a CSV log; pass the CSV file "
+                             "(the format of `magnav calibrate --example`)")
+    lines = [ln for ln in text.splitlines() if ln.strip() and not ln.startswith("#")]
     if len(lines) < 3:
         raise UserInputError(f"{p}: a header and at least two rows needed")
     head = [h.strip() for h in lines[0].split(",")]
@@ -214,11 +234,17 @@ def load_spec(path: str | Path) -> CalibrationSpec:
     if ("log" in raw) == ("targets" in raw):
         raise ConfigError(f"{p}: give exactly one of 'log' (a recorded run) and 'targets' (target metrics)")
     free = []
+    if not isinstance(raw["free"] or [], list):
+        raise ConfigError(f"{p}: free = {raw['free']!r}: a list of {{param, lower, upper}} mappings")
     for i, f in enumerate(raw["free"] or []):
         if not isinstance(f, dict) or set(f) - {"param", "lower", "upper", "start", "log_scale"} or \
                 not {"param", "lower", "upper"} <= set(f):
             raise ConfigError(f"{p}: free[{i}] = {f!r}: a mapping with param, lower, upper (optional start, "
                               "log_scale)")
+        for k in ("lower", "upper", "start"):
+            v = f.get(k)
+            if (v is not None or k != "start") and (isinstance(v, bool) or not isinstance(v, (int, float))):
+                raise ConfigError(f"{p}: free[{i}].{k} = {v!r}: a number (in the parameter's SI unit)")
         fp = FreeParam(str(f["param"]), float(f["lower"]), float(f["upper"]),
                        None if f.get("start") is None else float(f["start"]), bool(f.get("log_scale", False)))
         if fp.log_scale and not fp.lower > 0:
@@ -232,10 +258,15 @@ def load_spec(path: str | Path) -> CalibrationSpec:
         raise ConfigError(f"{p}: no free parameters")
     if len({f.param for f in free}) != len(free):
         raise ConfigError(f"{p}: a parameter is listed twice in free")
-    noise = dict(raw.get("noise") or {})
+    noise = raw.get("noise") or {}
+    if not isinstance(noise, dict):
+        raise ConfigError(f"{p}: noise = {noise!r}: a mapping of levels for x_cam (m), x_m (m), theta_m (rad)")
+    noise = dict(noise)
     bad = set(noise) - {"x_cam", "x_m", "theta_m"}
-    if bad or not all(isinstance(v, (int, float)) and v > 0 for v in noise.values()):
-        raise ConfigError(f"{p}: noise: positive levels for x_cam (m), x_m (m), theta_m (rad); got {noise}")
+    # a level divides the residuals: 0 or inf would give the fit an infinite or a zero objective
+    if bad or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0
+                      for v in noise.values()):
+        raise ConfigError(f"{p}: noise: finite positive levels for x_cam (m), x_m (m), theta_m (rad); got {noise}")
     ints = {}
     for k, lo in (("popsize", 4), ("maxiter", 1), ("seed", 0), ("polish_starts", 1), ("bootstrap", 0)):
         v = raw.get(k, getattr(CalibrationSpec, k))
