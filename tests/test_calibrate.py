@@ -207,3 +207,72 @@ def test_target_metrics_fit_recovers_a_hidden_latency(tmp_path):
     with pytest.raises(Exception, match="a target-metric fit has no log"):
         C.calibrate(boot, out=tmp_path / "boot", quiet=True, progress=False)
     assert not (tmp_path / "boot").exists()  # refused before anything is written
+
+
+def _toy(a0=2.0, b0=-1.0, sigma=0.05, n=60, seed=0):
+    """A tiny least-squares problem: y = a t + b t^2 + noise, and a third coordinate c that the data does not
+    see except through a jag (an extra residual that switches between 0 and sqrt(2), chi2 +-2, as c crosses
+    steps of 1/37: a regime switch that a Jacobian reads as curvature)."""
+    t = np.linspace(0.0, 1.0, n)
+    y = a0 * t + b0 * t ** 2 + np.random.default_rng(seed).normal(0.0, sigma, n)
+
+    def rfun(X):
+        X = np.atleast_2d(X)
+        fit = (X[:, :1] * t + X[:, 1:2] * t ** 2 - y) / sigma
+        jag = np.sqrt(2.0) * (np.floor(X[:, 2] * 37.0) % 2.0)
+        return np.concatenate([fit, jag[:, None]], axis=1)
+
+    A = np.stack([t, t ** 2], axis=1) / sigma
+    ab = np.linalg.lstsq(A, y / sigma, rcond=None)[0]
+    std = np.sqrt(np.diag(np.linalg.inv(A.T @ A)))
+    return rfun, ab, std
+
+
+def test_the_profile_verdict_is_not_identifiable_for_a_flat_or_jagged_profile_and_identified_for_a_rising_one():
+    rfun, ab, std = _toy()
+    lo, hi = np.array([-5.0, -5.0, 0.0]), np.array([5.0, 5.0, 1.0])
+    x_fit = np.array([ab[0], ab[1], 0.30])  # c in a jag's low half
+    chi_fit = float(np.sum(rfun(x_fit) ** 2))
+    verdicts = {}
+    for i in range(3):
+        pr = C.profile_parameter(rfun, x_fit, chi_fit, lo, hi, i, near_step=0.01 * (hi[i] - lo[i]))
+        s = C.profile_summary(pr["values"], pr["chi2"], float(x_fit[i]))
+        verdicts[i] = C.profile_verdict(s, float(x_fit[i]))
+        if i < 2:  # linear in a and b: the profile (b, resp. a, re-optimised) is the exact parabola, std = OLS std
+            assert s["rises_lower"] and s["rises_upper"] and s["std"] == pytest.approx(std[i], rel=0.05), (i, s)
+            assert s["interval"][0] < x_fit[i] < s["interval"][1]
+        else:  # jags of chi2 +2 never reach +3.84: flat within the bounds, no finite std
+            assert not (s["rises_lower"] and s["rises_upper"]) and s["std"] == math.inf and s["max_rise"] < 3.84
+    assert verdicts == {0: "yes", 1: "yes", 2: "no"}
+    # a profile rising on one side only (the data bounds the value from above) is not identifiable either
+    v = np.linspace(0.0, 1.0, 21)
+    one_side = C.profile_summary(v, np.where(v > 0.5, 100.0 * (v - 0.5) ** 2, 0.0), 0.2)
+    assert one_side["rises_upper"] and not one_side["rises_lower"] and C.profile_verdict(one_side, 0.2) == "no"
+    assert one_side["interval"][0] == 0.0 and 0.5 < one_side["interval"][1] < 0.75
+
+
+def test_the_latency_profile_reoptimises_and_uses_the_same_threshold():
+    rfun, ab, _ = _toy()
+    lo, hi = np.array([-5.0, -5.0, 0.0]), np.array([5.0, 5.0, 1.0])
+    x = np.array([ab[0] + 0.5, ab[1], 0.3])  # far from a's optimum: only re-optimisation finds each latency's chi2
+
+    def at(L):  # latency L adds L^2 to every chi2 but L = 2's (+2.0 at L = 3: within the threshold)
+        return lambda X: np.concatenate([rfun(X), np.full((len(np.atleast_2d(X)), 1),
+                                                          {0: 3.0, 1: 2.5, 2: 0.0, 3: np.sqrt(2.0)}[L])], axis=1)
+
+    prof = C.latency_profile(at, x, range(4), lo, hi, lower_is_physical=True)
+    assert prof["best"] == 2 and prof["interval"] == [2, 3] and prof["identified"] == "no"
+    direct = [float(np.sum(at(L)(x[None]) ** 2)) for L in range(4)]
+    assert all(p < d - 10.0 for p, d in zip(prof["chi2"], direct))  # re-optimised, not read at the start point
+    prof2 = C.latency_profile(at, x, range(3), lo, hi, lower_is_physical=True)
+    assert prof2["interval"] == [2, 2] and prof2["identified"] == "no"  # best at the range's upper end
+
+
+def test_the_pattern_polish_never_raises_chi2_and_steps_off_a_jag():
+    rfun, ab, _ = _toy()
+    lo, hi = np.array([-5.0, -5.0, 0.0]), np.array([5.0, 5.0, 1.0])
+    x0 = np.array([ab[0] + 0.02, ab[1] - 0.02, 0.05])  # c on a jag's upper half (floor(1.85) = 1)
+    f = lambda X: np.sum(rfun(X) ** 2, axis=1)  # noqa: E731
+    x, c = C._pattern_polish(f, x0, lo, hi)
+    assert c < f(x0[None])[0] - 2.0 and c == pytest.approx(f(x[None])[0])  # off the jag (chi2 -2) and downhill
+    assert np.allclose(x[:2], ab, atol=0.02) and np.floor(x[2] * 37.0) % 2.0 == 0.0

@@ -515,11 +515,200 @@ def _fit_log(spec: CalibrationSpec, base: PlantParams, log: RunLog, sigma: np.nd
     polished = [polish(d["ls"].x, FULL_NFEV, FULL_TOL) for d in screened[:FULL_POLISHES]] + screened[FULL_POLISHES:]
     polished.sort(key=lambda d: d["chi2"])
     ls, latency, profile = polished[0]["ls"], polished[0]["latency"], polished[0]["profile"]
-    x_fit = ls.x
+    # Chi2 is jagged where a candidate's contact regime switches at another substep (measured: +-2 between
+    # neighbouring drag coefficients on issue 25's log), and the forward-difference Jacobian of least squares
+    # can stop on such a jag. A derivative-free compass search from its end (steps from 1 % of the bounds
+    # down, 2 n plants per step in one batch) moves on where any coordinate step lowers chi2.
+    before = evals["replayed_plants"]
+    x_fit, chi_dfp = _pattern_polish(lambda pts: np.sum(residuals(sim_of(pts), log, latency, sigma) ** 2, axis=1),
+                                     np.asarray(ls.x, dtype=float), lo, hi)
+    pattern = {"chi2_before": polished[0]["chi2"], "chi2_after": float(chi_dfp),
+               "plants": evals["replayed_plants"] - before}
+    profile = chi2_all_lat(sim_of(x_fit))[0]
     resid = resid_at(latency)
+    jac = jac_at(latency)(x_fit)  # at the end point (the covariance's Jacobian)
     return SimpleNamespace(cont=cont, names=names, lo=lo, hi=hi, scale=scale, lat_range=lat_range, lat_free=lat_free,
                            de=de, polished=polished, ls=ls, latency=latency, profile=profile, x_fit=x_fit,
-                           resid=resid, sim_of=sim_of, evals=evals, encoder_start=encoder_start)
+                           resid=resid, sim_of=sim_of, evals=evals, encoder_start=encoder_start, jac=jac,
+                           pattern=pattern)
+
+
+PATTERN_START, PATTERN_MIN, PATTERN_ITERS = 1e-2, 1e-7, 40  # compass steps (fractions of the bounds), iterations
+
+
+def _pattern_polish(chi_fun, x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, float]:
+    """Derivative-free polish: a compass search (every coordinate +- its step, all 2 n points in one batch
+    of ``chi_fun`` (P, n) -> (P,)); the best point that lowers chi2 is taken, else every step halves, until the
+    steps fall below ``PATTERN_MIN`` of the bounds or ``PATTERN_ITERS`` batches. Never raises chi2."""
+    x = np.array(x, dtype=float)
+    scale = hi - lo
+    step = PATTERN_START * scale
+    c = float(chi_fun(x[None])[0])
+    eye = np.eye(len(x))
+    for _ in range(PATTERN_ITERS):
+        if np.all(step < PATTERN_MIN * scale):
+            break
+        pts = np.clip(np.concatenate([x + eye * step, x - eye * step]), lo, hi)
+        cc = chi_fun(pts)
+        k = int(np.argmin(cc))
+        if cc[k] < c:
+            x, c = pts[k].copy(), float(cc[k])
+        else:
+            step = step * 0.5
+    return x, c
+
+
+# ----------------------------------------------------------------------------------------------- profiles
+# The identifiability verdict comes from chi2 profiles, not from the Jacobian: the Jacobian's curvature at the
+# fit is local, and where chi2 is flat and jagged in a parameter (a contact-regime switch moving by a substep)
+# it claims a precision the data does not have (issue 25: a drag coefficient 37 % off reported at 0.11 %).
+# The profile of parameter p is chi2 minimised over the others with p held at each of a set of values across
+# its bounds; the 95 % interval is where it stays below its minimum + PROFILE_DCHI2 (Wilks: 2 log L ratio is
+# chi2(1)-distributed, 95 % quantile 3.84; the same level as the bootstrap's 95 % interval). A parameter whose
+# profile does not rise by PROFILE_DCHI2 on both sides within its bounds is not identifiable.
+PROFILE_DCHI2 = 3.84
+PROFILE_GRID = 9  # uniform points across the bounds (both bounds included): where else the data might sit
+PROFILE_RATIO = 3.0  # near the fit the points step away geometrically (the interval edges are interpolated),
+PROFILE_NEAR = 7  # at most this many on each side
+PROFILE_CHUNK = 48  # plants per replay batch in the profiles (below the plant's threaded path: on a shared
+# 2-core machine the threaded kernel ran 3-10x slower per plant than the serial one; measured 2026-12-22)
+PROFILE_LM_ITERS = 4  # batched Levenberg-Marquardt iterations re-optimising the others at each point
+PROFILE_FD = 1e-3  # its forward-difference step, a fraction of each bound range (wider than a regime jag)
+Z95 = 1.959964  # a normal's 95 % half-width in standard deviations: the profile std is the interval / (2 Z95)
+
+
+def _lm_batch(rfun, X: np.ndarray, free, lo: np.ndarray, hi: np.ndarray, iters: int = PROFILE_LM_ITERS):
+    """Levenberg-Marquardt on every row of ``X`` at once over the coordinates ``free`` (the others held),
+    within the bounds. ``rfun``: (P, n) -> (P, m) residuals. Each iteration is one batch of forward
+    differences (len(free) points per row) and one of the damped steps (a row moves only where chi2 falls, and
+    its damping then drops 0.3x, else rises 30x), so the result never exceeds the start. Returns (X, chi2 per row)."""
+    X = np.array(X, dtype=float)
+    free = np.asarray(free, dtype=int)
+    r = rfun(X)
+    c = np.sum(r ** 2, axis=1)
+    P, nf = len(X), free.size
+    if nf == 0 or iters <= 0:
+        return X, c
+    rows = np.arange(P)
+    h = PROFILE_FD * (hi - lo)[free]
+    lam = np.full(P, 1e-3)
+    for _ in range(iters):
+        st = np.where(X[:, free] + h <= hi[free], h, -h)  # (P, nf), inward at the upper bound
+        pts = np.repeat(X, nf, axis=0)
+        pts[np.arange(P * nf), np.tile(free, P)] += st.ravel()
+        J = (rfun(pts).reshape(P, nf, -1) - r[:, None, :]) / st[:, :, None]  # (P, nf, m)
+        A = np.einsum("pim,pjm->pij", J, J)
+        g = np.einsum("pim,pm->pi", J, r)
+        d = np.diagonal(A, axis1=1, axis2=2)
+        d = np.maximum(d, 1e-12 * d.max(axis=1, keepdims=True) + 1e-300)  # a direction chi2 does not see
+        M = A + lam[:, None, None] * (d[:, :, None] * np.eye(nf))
+        Xt = X.copy()
+        Xt[:, free] = np.clip(X[:, free] - np.linalg.solve(M, g[:, :, None])[:, :, 0], lo[free], hi[free])
+        rt = rfun(Xt)
+        ct = np.sum(rt ** 2, axis=1)
+        ok = ct < c
+        X[ok], r[ok], c[ok] = Xt[ok], rt[ok], ct[ok]
+        lam = np.where(ok, lam * 0.3, lam * 30.0)
+    return X, c
+
+
+def profile_points(value: float, lower: float, upper: float, near_step: float) -> np.ndarray:
+    """The values a profile visits: PROFILE_GRID across the bounds and, from the fit outwards, value +-
+    near_step * PROFILE_RATIO^k up to the bounds (the fit itself excluded: its chi2 is known)."""
+    pts = list(np.linspace(lower, upper, PROFILE_GRID))
+    for sgn in (1.0, -1.0):
+        s = near_step
+        for _ in range(PROFILE_NEAR):
+            v = value + sgn * s
+            if not lower < v < upper:
+                break
+            pts.append(v)
+            s *= PROFILE_RATIO
+    pts = np.unique(np.array(pts))
+    return pts[np.abs(pts - value) > 1e-9 * (upper - lower)]
+
+
+def profile_parameter(rfun, x_fit: np.ndarray, chi_fit: float, lo: np.ndarray, hi: np.ndarray, i: int,
+                      near_step: float, slope: np.ndarray | None = None) -> dict:
+    """Chi2 profile of coordinate ``i``: at every value of ``profile_points`` the other coordinates are
+    re-optimised (``_lm_batch`` from the better of two starts: the fit's values, and the fit moved along the
+    covariance's regression line ``slope`` (d x_j / d x_i), which follows a linear valley of correlated
+    parameters). ``rfun``: (P, n) -> (P, m) residuals. Returns the values and chi2 (the fit's point
+    included), sorted by value."""
+    t = profile_points(float(x_fit[i]), float(lo[i]), float(hi[i]), near_step)
+    X = np.repeat(np.asarray(x_fit, dtype=float)[None], len(t), axis=0)
+    X[:, i] = t
+    if slope is not None and np.all(np.isfinite(slope)):
+        Xb = np.clip(X + np.outer(t - x_fit[i], slope), lo, hi)
+        Xb[:, i] = t
+        both = np.sum(rfun(np.concatenate([X, Xb])) ** 2, axis=1)
+        X = np.where((both[len(t):] < both[:len(t)])[:, None], Xb, X)
+    free = [j for j in range(len(x_fit)) if j != i]
+    X, c = _lm_batch(rfun, X, free, lo, hi)
+    vals = np.append(t, x_fit[i])
+    chi = np.append(c, chi_fit)
+    order = np.argsort(vals)
+    return {"values": vals[order], "chi2": chi[order], "others": np.vstack([X, x_fit[None]])[order]}
+
+
+def profile_summary(values, chi2, value: float, threshold: float = PROFILE_DCHI2) -> dict:
+    """What a profile says: the interval where chi2 stays within ``threshold`` of its minimum (the hull of every
+    point below it, each edge interpolated to the crossing), whether the profile rises past the threshold on
+    each side within the bounds (the outermost values are the bounds), and the std the interval implies (its
+    width / (2 x 1.96)); a profile that does not rise on both sides gives no finite std."""
+    v, c = np.asarray(values, dtype=float), np.asarray(chi2, dtype=float)
+    d = c - np.min(c)
+    below = np.flatnonzero(d < threshold)
+    a, b = int(below[0]), int(below[-1])
+
+    def cross(j_in, j_out):  # the threshold crossing between a point in and one out, interpolated linearly in
+        # sqrt(dchi2) (exact for a parabola; linear in dchi2 would put it ~13 % too close on a parabola)
+        q_in, q_out = math.sqrt(max(d[j_in], 0.0)), math.sqrt(d[j_out])
+        return float(v[j_in] + (math.sqrt(threshold) - q_in) / (q_out - q_in) * (v[j_out] - v[j_in]))
+
+    rises_lower, rises_upper = a > 0, b < len(v) - 1
+    lo_edge = cross(a, a - 1) if rises_lower else float(v[0])
+    hi_edge = cross(b, b + 1) if rises_upper else float(v[-1])
+    both = rises_lower and rises_upper
+    std = (hi_edge - lo_edge) / (2 * Z95) if both else math.inf
+    return {"interval": [lo_edge, hi_edge], "rises_lower": bool(rises_lower), "rises_upper": bool(rises_upper),
+            "std": float(std), "max_rise": float(d.max()), "min_chi2": float(np.min(c)),
+            "best_value": float(v[int(np.argmin(c))]),
+            "contains_fit": bool(lo_edge <= value <= hi_edge)}
+
+
+def profile_verdict(summary: dict, value: float) -> str:
+    """'no' unless the profile rises past the threshold on both sides within the bounds, whatever the
+    Jacobian says; then the profile std relative to the value: yes / weakly / no (``_verdict``)."""
+    if not (summary["rises_lower"] and summary["rises_upper"]):
+        return "no"
+    return _verdict(summary["std"] / abs(value) if value else math.inf)
+
+
+def latency_profile(rfun_at, x_fit: np.ndarray, lat_range, lo, hi, lower_is_physical: bool,
+                    threshold: float = PROFILE_DCHI2) -> dict:
+    """The integer latency's profile, as the continuous ones: at every latency of the range the continuous
+    parameters re-optimised (``_lm_batch`` from the fit; ``rfun_at(L)``: (P, n) -> residuals at latency L);
+    the interval is the latencies within ``threshold`` of the minimum; identified only when that is one
+    latency and the profile rises on both sides within the range (below a lower bound of 0 there is no latency,
+    so a best latency of 0 needs only the upper side)."""
+    lats = list(lat_range)
+    chi = np.empty(len(lats))
+    X = np.repeat(np.asarray(x_fit, dtype=float)[None], len(lats), axis=0)
+    free = np.arange(len(x_fit))
+    for j, L in enumerate(lats):  # one small batch each (a latency is a different residual map)
+        X[j:j + 1], chi[j:j + 1] = _lm_batch(rfun_at(L), X[j:j + 1], free, lo, hi)
+    d = chi - chi.min()
+    inside = [L for L, v in zip(lats, d) if v < threshold]
+    best = lats[int(np.argmin(chi))]
+    rises_lower = best > lats[0] or (lower_is_physical and lats[0] == 0)
+    rises_upper = best < lats[-1]
+    order = np.sort(chi)
+    ident = "yes" if (len(inside) == 1 and rises_lower and rises_upper) else "no"
+    return {"values": lats, "chi2": chi.tolist(), "interval": [min(inside), max(inside)], "best": int(best),
+            "rises_lower": bool(rises_lower), "rises_upper": bool(rises_upper),
+            "next_best_dchi2": float(order[1] - order[0]) if len(order) > 1 else math.inf, "identified": ident,
+            "others": X}
 
 
 def calibrate(spec_path: str | Path, out: str | Path | None = None, *, quiet: bool = False,
@@ -578,7 +767,7 @@ def _calibrate(spec_path, out, quiet, progress, bootstrap_replicates, backend, o
     # s^2 to ~0.35 and understated the camera-fitted parameters' spread ~2x (the recovery study of
     # benchmarks/bench_calibrate.py). One SVD of J in bound-scaled units also gives the blind directions
     # (a singular value below 1e-6 of the largest).
-    js = ls.jac * scale
+    js = fit.jac * scale
     _, svs, vts = np.linalg.svd(js, full_matrices=False)
     a_pinv = (vts.T / np.where(svs > svs[0] * 1e-10, svs ** 2, np.inf)) @ vts
     row_var = np.repeat(np.mean(r_fit.reshape(3, log.frames) ** 2, axis=1), log.frames)
@@ -592,13 +781,56 @@ def _calibrate(spec_path, out, quiet, progress, bootstrap_replicates, backend, o
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(std, std)
     std = np.where(blind, np.inf, std)  # the data does not see it: no finite uncertainty, not a false 0
+    # The verdict: chi2 profiles (see PROFILE_DCHI2), each channel's residuals over max(its stated noise level,
+    # its residual RMS at the fit), so that a log noisier than the spec says cannot sharpen a profile (a quieter
+    # one keeps the stated level: conservative). The others are re-optimised at every profile point.
+    prof_sigma = sigma * np.sqrt(np.maximum(np.mean(r_fit.reshape(3, log.frames) ** 2, axis=1), 1.0))
+    before = evals["replayed_plants"]
+    t_prof = time.perf_counter()
+
+    def rfun_at(L):
+        return lambda X: np.concatenate([residuals(sim_of(X[k:k + PROFILE_CHUNK]), log, L, prof_sigma)
+                                         for k in range(0, len(X), PROFILE_CHUNK)])
+
+    chi_fit_p = float(np.sum(rfun_at(latency)(x_fit[None]) ** 2))
+    profiles = {}
+    for i, f in enumerate(cont[:-1]):  # the MO's start position (a nuisance) is not profiled
+        local = std[i] if np.isfinite(std[i]) else PROFILE_FD * scale[i]
+        near = float(np.clip(0.5 * local, 1e-4 * scale[i], 0.05 * scale[i]))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            slope = cov[:, i] / cov[i, i] if np.isfinite(std[i]) and cov[i, i] > 0 else None
+        pr = profile_parameter(rfun_at(latency), x_fit, chi_fit_p, lo, hi, i, near, slope)
+        # every point at its best latency (the others re-optimised at the fit's latency)
+        sims = [sim_of(pr["others"][k:k + PROFILE_CHUNK]) for k in range(0, len(pr["others"]), PROFILE_CHUNK)]
+        all_lat = np.stack([np.concatenate([np.sum(residuals(sm, log, L, prof_sigma) ** 2, axis=1) for sm in sims])
+                            for L in lat_range], axis=1) if lat_free else pr["chi2"][:, None]
+        chi_p = np.minimum(pr["chi2"], all_lat.min(axis=1))
+        summ = profile_summary(pr["values"], chi_p, float(x_fit[i]))
+        profiles[f.param] = {"values": pr["values"].tolist(), "chi2": chi_p.tolist(),
+                             "dchi2": (chi_p - chi_p.min()).tolist(),
+                             "latency": [int(lat_range[k]) for k in np.argmin(all_lat, axis=1)] if lat_free
+                             else None, **summ}
+    lat_prof = None
+    if lat_free:
+        lat_prof = latency_profile(rfun_at, x_fit, lat_range, lo, hi, lower_is_physical=True)
+    prof_cost = {"plants": evals["replayed_plants"] - before, "seconds": time.perf_counter() - t_prof,
+                 "noise": prof_sigma.tolist(), "threshold_dchi2": PROFILE_DCHI2,
+                 "fit_chi2": chi_fit_p}
     params = {}
     for i, f in enumerate(cont):
-        rel = std[i] / abs(x_fit[i]) if x_fit[i] != 0 else math.inf
         at_bound = bool(min(x_fit[i] - lo[i], hi[i] - x_fit[i]) < 1e-6 * scale[i])
-        ident = "no" if blind[i] else _verdict(rel)
-        params[f.param] = {"value": float(x_fit[i]), "std": float(std[i]), "rel_std": float(rel),
-                           "lower": f.lower, "upper": f.upper, "at_bound": at_bound, "identified": ident}
+        local_rel = std[i] / abs(x_fit[i]) if x_fit[i] != 0 else math.inf
+        entry = {"value": float(x_fit[i]), "lower": f.lower, "upper": f.upper, "at_bound": at_bound,
+                 "local_std": float(std[i]), "local_rel_std": float(local_rel)}
+        if f.param in profiles:
+            pr = profiles[f.param]
+            entry |= {"std": pr["std"], "rel_std": pr["std"] / abs(x_fit[i]) if x_fit[i] else math.inf,
+                      "interval95": pr["interval"], "identified": profile_verdict(pr, float(x_fit[i])),
+                      "profile": {k: pr[k] for k in ("rises_lower", "rises_upper", "max_rise", "contains_fit",
+                                                     "best_value")}}
+        else:  # the nuisance start position: the local std only
+            entry |= {"std": float(std[i]), "rel_std": float(local_rel), "identified": _verdict(local_rel)}
+        params[f.param] = entry
     # A parameter the Jacobian does not see at the fit may still act elsewhere in its range (friction acts
     # only when the MO slides): scan it across its bounds, the rest held at the fit, in one batch.
     for i in np.flatnonzero(blind):
@@ -619,7 +851,8 @@ def _calibrate(spec_path, out, quiet, progress, bootstrap_replicates, backend, o
             # a robust spread (1.4826 MAD): a refit that ends in another basin widens the interval, not the std
             pb["bootstrap"] = {"std": float(1.4826 * np.median(np.abs(col - np.median(col)))),
                                "ci95": [float(q[0]), float(q[1])], "values": [float(v) for v in col]}
-            # the verdict takes the larger of the two uncertainties
+            # the verdict takes the larger of the two uncertainties (the bootstrap cannot make a flat profile
+            # identifiable)
             rel = max(pb["rel_std"], pb["bootstrap"]["std"] / abs(pb["value"]) if pb["value"] else math.inf)
             if pb["identified"] != "no":
                 pb["identified"] = _verdict(rel)
@@ -627,10 +860,13 @@ def _calibrate(spec_path, out, quiet, progress, bootstrap_replicates, backend, o
              if np.isfinite(corr[i, j]) and abs(corr[i, j]) > TRADE_OFF_CORR]
     lat_info = None
     if lat_free:
-        order = np.sort(profile)
-        gap = float(order[1] - order[0]) if len(order) > 1 else math.inf
-        lat_info = {"value": int(latency), "profile_chi2": {int(L): float(c) for L, c in zip(lat_range, profile)},
-                    "next_best_dchi2": gap, "identified": "yes" if gap > LATENCY_DCHI2 else "no"}
+        lat_info = {"value": int(latency), "profile_chi2": {int(L): float(c) for L, c in zip(lat_range, lat_prof["chi2"])},
+                    "fixed_others_chi2": {int(L): float(c) for L, c in zip(lat_range, profile)},
+                    "next_best_dchi2": lat_prof["next_best_dchi2"], "interval95": lat_prof["interval"],
+                    "rises_lower": lat_prof["rises_lower"], "rises_upper": lat_prof["rises_upper"],
+                    "identified": lat_prof["identified"]}
+        if lat_prof["best"] != latency:
+            lat_info["profile_best"] = lat_prof["best"]  # re-optimised, another latency fits better
         if boot is not None:
             lat_info["bootstrap_same"] = float(np.mean(boot["latency"] == latency))
     nuisance = {X0: params.pop(X0)}
@@ -649,7 +885,10 @@ def _calibrate(spec_path, out, quiet, progress, bootstrap_replicates, backend, o
                                                 zip(("x_cam", "x_m", "theta_m"), np.split(r_fit * np.repeat(sigma, log.frames), 3))},
            "optimiser": {"de_generations": int(de.nit), "de_chi2": float(de.fun), "ls_status": int(ls.status),
                          "ls_nfev": int(sum(d["ls"].nfev for d in polished)), "ls_starts": len(polished),
-                         "replayed_plants": evals["replayed_plants"], "encoder_start": fit.encoder_start},
+                         "replayed_plants": evals["replayed_plants"], "encoder_start": fit.encoder_start,
+                         "pattern_polish": fit.pattern},
+           "profiles": {k: {kk: vv for kk, vv in v.items()} for k, v in profiles.items()},
+           "profile_cost": prof_cost,
            "minima": minima,
            "bootstrap": None if boot is None else {"replicates": len(boot["latency"]), "backend": boot["backend"],
                                                    "noise_rms": boot["rms"].tolist()},
@@ -662,6 +901,7 @@ def _calibrate(spec_path, out, quiet, progress, bootstrap_replicates, backend, o
         f"{log.theta_m[k]!r},{sim['theta_m'][0, k]!r}" for k in range(log.frames)]
     atomic_write_text(outdir / "residuals.csv", "\n".join(rows) + "\n")
     _figure(outdir / "fit.png", log, sim, idx)
+    _profiles_figure(outdir / "profiles.png", rep)
     md = _report_md(rep)
     atomic_write_text(outdir / "report.md", md)
     write_run_record(outdir, make_config(_yaml_load(calibrated)), {"seed": spec.seed}, {"spec": str(spec.path)})
@@ -811,22 +1051,47 @@ def _calibrated_config(cfg, values: dict) -> str:
 def _report_md(rep: dict) -> str:
     boot = rep.get("bootstrap")
     md = ["# magnav calibrate", "", f"Log {rep['log']} ({rep['frames']} frames), spec {rep['spec']}.", "",
-          "| parameter | fitted | std | rel. std | " + ("bootstrap rel. std | bootstrap 95 % | " if boot else "")
-          + "bounds | identified |", "|---|---|---|---|" + ("---|---|" if boot else "") + "---|---|"]
+          "| parameter | fitted | profile 95 % interval | std | rel. std | local rel. std (Jacobian) | "
+          + ("bootstrap rel. std | bootstrap 95 % | " if boot else "") + "bounds | identified |",
+          "|---|---|---|---|---|---|" + ("---|---|" if boot else "") + "---|---|"]
+
+    def pct(v):
+        return f"{100 * v:.2f} %" if v is not None and math.isfinite(v) else "unbounded"
+
     for k, p in rep["parameters"].items():
-        rel = f"{100 * p['rel_std']:.2f} %" if math.isfinite(p["rel_std"]) else "unbounded"
+        iv = p["interval95"]
+        open_ = ("" if p["profile"]["rises_lower"] else "(") + "bound" + ("" if p["profile"]["rises_upper"] else ")")
+        ivs = f"[{iv[0]:.4g}, {iv[1]:.4g}]" + ("" if open_ == "bound" else " (reaches a bound)")
+        std = f"{p['std']:.3g}" if math.isfinite(p["std"]) else "-"
         bcol = ""
         if boot:
             b = p["bootstrap"]
             bcol = (f"{100 * b['std'] / abs(p['value']):.2f} % | " if p["value"] else "- | ") + \
                 f"[{b['ci95'][0]:.4g}, {b['ci95'][1]:.4g}] | "
-        md.append(f"| {k} | {p['value']:.6g} | {p['std']:.3g} | {rel} | {bcol}"
-                  f"[{p['lower']:g}, {p['upper']:g}]{' (at bound)' if p['at_bound'] else ''} | {p['identified']} |")
+        md.append(f"| {k} | {p['value']:.6g} | {ivs} | {std} | {pct(p['rel_std'])} | {pct(p['local_rel_std'])} | "
+                  f"{bcol}[{p['lower']:g}, {p['upper']:g}]{' (at bound)' if p['at_bound'] else ''} | "
+                  f"{p['identified']} |")
     lat = rep["latency"]
     if lat:
         same = f"; the same in {100 * lat['bootstrap_same']:.0f} % of the refits" if "bootstrap_same" in lat else ""
-        md.append(f"| sensor.latency_frames | {lat['value']} | - | - | " + ("- | - | " if boot else "") +
-                  f"profiled | {lat['identified']} (next best chi2 +{lat['next_best_dchi2']:.3g}{same}) |")
+        iv = lat["interval95"]
+        md.append(f"| sensor.latency_frames | {lat['value']} | [{iv[0]}, {iv[1]}] | - | - | - | "
+                  + ("- | - | " if boot else "") + f"profiled | {lat['identified']} (next best chi2 "
+                  f"+{lat['next_best_dchi2']:.3g}{same}) |")
+    pc = rep["profile_cost"]
+    md += ["", f"Identifiability from chi2 profiles: each parameter held at {PROFILE_GRID} values across its bounds "
+           "and at values stepping away from the fit, the others re-optimised at every point (batched "
+           f"Levenberg-Marquardt, {PROFILE_LM_ITERS} iterations from the fit); the interval is where the profile "
+           f"stays within +{pc['threshold_dchi2']:g} of its minimum (chi2(1)'s 95 % level) and the std is its width "
+           f"/ 3.92. A parameter whose profile does not rise by {pc['threshold_dchi2']:g} on both sides within its "
+           "bounds is **not identifiable** whatever its local (Jacobian) std says. Profiles in profiles.png and "
+           f"calibration.json ({pc['plants']} plants replayed, {pc['seconds']:.1f} s). Channel noise levels of the "
+           "profiles (max of the stated level and the fit's residual RMS): "
+           + ", ".join(f"{k} {v:.3g}" for k, v in zip(("x_cam", "x_m", "theta_m"), pc["noise"])) + "."]
+    for k, p in rep["parameters"].items():
+        if not p["profile"]["contains_fit"]:
+            md += ["", f"{k}: the profile reached a lower chi2 at {p['profile']['best_value']:.4g} than the fit: "
+                   "the fit is not the global minimum along it (refit with more DE generations or polish starts)."]
     for k, p in rep["parameters"].items():
         sc = p.get("range_scan")
         if sc and sc["acts"]:
@@ -862,11 +1127,10 @@ def _report_md(rep: dict) -> str:
         md += ["", f"Other local minima (least squares from {rep['optimiser']['ls_starts']} starts; the fit is the "
                "lowest): " + "; ".join(other) + ". A small chi2 gap means a second parameter set explains the log "
                "almost as well: check it before trusting the fit."]
-    md += ["", f"Identified: rel. std < {100 * IDENTIFIED_REL:.0f} % yes, < {100 * UNIDENTIFIED_REL:.0f} % weakly, "
-           "otherwise no (the data "
-           "cannot pin it down; its fitted value is arbitrary within the bounds). The std linearises chi2 at "
-           "the fit; where chi2 is not a parabola the spread over noise is wider (run with `--bootstrap 20`). "
-           "Optimiser: "
+    md += ["", f"Identified: a profile rising on both sides and its rel. std < {100 * IDENTIFIED_REL:.0f} % yes, "
+           f"< {100 * UNIDENTIFIED_REL:.0f} % weakly, otherwise no (the data cannot pin it down within its bounds). "
+           "The local std linearises chi2 at the fit and is shown for comparison only: where chi2 is flat or "
+           "jagged it claims a precision the data does not have. Optimiser: "
            f"{rep['optimiser']['de_generations']} DE generations, {rep['optimiser']['ls_nfev']} least-squares "
            f"evaluations from {rep['optimiser']['ls_starts']} starts, {rep['optimiser']['replayed_plants']} plants replayed in {rep['wall_seconds']:.1f} s."]
     enc = rep["optimiser"].get("encoder_start")
@@ -894,6 +1158,51 @@ def _figure(path: Path, log: RunLog, sim: dict, idx: np.ndarray) -> None:
     axes[0].legend(fontsize=8)
     axes[-1].set_xlabel("t (s)")
     fig.suptitle("measured against simulated (recorded setpoints replayed)")
+    save_figure(fig, path)
+
+
+def _profiles_figure(path: Path, rep: dict) -> None:
+    """One panel per profiled parameter (and the latency): chi2 above the profile's minimum against the
+    value, the threshold, the 95 % interval and the fitted value."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ..fileio import save_figure
+
+    panels = list(rep["profiles"].items())
+    lat = rep.get("latency")
+    n = len(panels) + (lat is not None)
+    cols = min(n, 3)
+    fig, axes = plt.subplots(-(-n // cols), cols, figsize=(4.2 * cols, 3.2 * -(-n // cols)), squeeze=False)
+    thr = rep["profile_cost"]["threshold_dchi2"]
+    for ax, (k, pr) in zip(axes.flat, panels):
+        ax.plot(pr["values"], pr["dchi2"], ".-", lw=1, ms=4)
+        ax.axhline(thr, color="tab:red", lw=0.8, ls="--")
+        ax.axvspan(*pr["interval"], color="tab:green", alpha=0.15)
+        ax.axvline(rep["parameters"][k]["value"], color="k", lw=0.8)
+        ax.set_yscale("symlog", linthresh=10.0)
+        ax.set_ylim(bottom=-0.5)
+        ax.set_title(f"{k}: {rep['parameters'][k]['identified']}", fontsize=9)
+        ax.set_xlabel("value")
+    if lat is not None:
+        ax = axes.flat[len(panels)]
+        ls_ = [int(v) for v in lat["profile_chi2"]]
+        c = np.array(list(lat["profile_chi2"].values()))
+        ax.plot(ls_, c - c.min(), "o-", ms=4)
+        ax.axhline(thr, color="tab:red", lw=0.8, ls="--")
+        ax.set_yscale("symlog", linthresh=10.0)
+        ax.set_ylim(bottom=-0.5)
+        ax.set_title(f"sensor.latency_frames: {lat['identified']}", fontsize=9)
+        ax.set_xlabel("frames")
+    for ax in list(axes.flat)[n:]:
+        ax.set_visible(False)
+    for ax in axes[:, 0]:
+        ax.set_ylabel("chi2 - min (others re-optimised)")
+    fig.suptitle(f"chi2 profiles (dashed: +{thr:g}, the 95 % level; shaded: the 95 % interval; line: the fit)",
+                 fontsize=10)
+    fig.tight_layout()
     save_figure(fig, path)
 
 
