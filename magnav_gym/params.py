@@ -60,6 +60,16 @@ def _nonnegative(obj: Any, *names: str) -> None:
             )
 
 
+def _at_least(obj: Any, name: str, low: float, why: str) -> None:
+    """A physical lower bound: positive values far below it are not a plant of this kind, and their
+    products (V M^2, m r^2, v*^2, ...) underflow to 0 in the kernels, which then divide by zero."""
+    v = getattr(obj, name)
+    if v < low:
+        unit = obj.__dataclass_fields__[name].metadata.get("unit", "")
+        unit = "" if unit == "-" else f" {unit}"
+        raise ParameterError(f"{type(obj).__name__}.{name} = {v!r}{unit}: must be >= {low:g}{unit}: {why}")
+
+
 def _choice(obj: Any, name: str, options: tuple[str, ...]) -> None:
     v = getattr(obj, name)
     if v not in options:
@@ -88,6 +98,13 @@ class MagnetParams:
 
     def validate(self) -> None:
         _positive(self, "side_x", "side_y", "side_z", "magnetization", "depth")
+        for n in ("side_x", "side_y", "side_z"):
+            _at_least(self, n, 1e-4, "not a drive magnet (the paper's: 0.02 m; far below, its field at the MO "
+                                     "underflows to 0 and the MO silently feels no force); give the full edge "
+                                     "length in metres")
+        _at_least(self, "magnetization", 1e3, "weaker than any permanent magnet (the paper's weak one: 6e4 A/m, "
+                                              "ferrite ~3e5, NdFeB ~1e6); give M in A/m (J = mu0 M: 1 T is "
+                                              "7.96e5 A/m)")
         if not math.isfinite(self.y_offset):
             raise ParameterError(f"MagnetParams.y_offset = {self.y_offset!r} m: must be finite")
         if self.magnetization > 3e6:
@@ -127,6 +144,12 @@ class MOParams:
 
     def validate(self) -> None:
         _positive(self, "radius", "mass", "density", "susceptibility")
+        _at_least(self, "radius", 1e-6, "not a sphere this model drags (the paper's: 1e-3 m); give metres")
+        _at_least(self, "mass", 1e-20, "1000 times below a 1 um sphere of the paper's implied 2.5 kg/m^3 (C1); "
+                                       "give kilograms")
+        _at_least(self, "susceptibility", 1e-6, "weaker than any paramagnet (aluminium: 2e-5; the paper's MO: "
+                                                "0.1): the magnet would exert no force; give the volume "
+                                                "susceptibility (SI, dimensionless)")
         if not math.isfinite(self.charge):
             raise ParameterError(f"MOParams.charge = {self.charge!r} C: must be finite")
         if self.radius > 0.01:
@@ -175,6 +198,8 @@ class FluidParams:
         _positive(self, "density", "wall_factor", "min_gap", "flow_index", "reference_speed",
                   "speed_regularization", "permittivity")
         _nonnegative(self, "drag_coefficient")
+        _at_least(self, "permittivity", 1.0, "a relative permittivity is at least 1 (vacuum; water: 80): "
+                                             "give it relative to eps0, not in F/m")
         _choice(self, "drag_law", ("linear", "schiller_naumann"))
         if not math.isfinite(self.velocity):
             raise ParameterError(f"FluidParams.velocity = {self.velocity!r} m/s: must be finite")
@@ -205,6 +230,8 @@ class ContactParams:
         _choice(self, "model", ("constraint", "kelvin_voigt"))
         _positive(self, "stiffness", "damping", "static_friction", "stribeck_speed")
         _nonnegative(self, "dynamic_friction", "rolling_k0", "rolling_gamma")
+        _at_least(self, "stribeck_speed", 1e-6, "the speed of the friction minimum is of order mm/s (default "
+                                                "5e-3 m/s), and b3 ~ 1 / v*^2; give m/s")
         if not 0 <= self.stribeck_depth < 1:
             raise ParameterError(
                 f"ContactParams.stribeck_depth = {self.stribeck_depth}: must be in [0, 1) so that the "
@@ -277,6 +304,11 @@ class DriveParams:
             raise ParameterError("DriveParams.efficiency_*: must be <= 1 (a fraction, not a percentage)")
         if not 0 < self.couple_c < 1:
             raise ParameterError(f"DriveParams.couple_c = {self.couple_c}: must be in (0, 1)")
+        _at_least(self, "couple_c", 1e-6, "a lag of time constant couple_period / couple_c (> 10^4 s at the "
+                                          "paper's 0.01 s), so the drive would never move: give the per-step "
+                                          "gain in (0, 1) (the paper's: 0.3)")
+        _at_least(self, "gear_ratio_theta", 1e-2, "a 100:1 step-up; the tilt drive's inertia J_h / i^2 grows "
+                                                  "without bound: give the reduction ratio (default 20)")
         if not (isinstance(self.setpoint_bandwidth, (int, float)) and self.setpoint_bandwidth > 0
                 and not math.isnan(self.setpoint_bandwidth)):
             raise ParameterError(f"DriveParams.setpoint_bandwidth = {self.setpoint_bandwidth!r} Hz: must be > 0 "

@@ -203,3 +203,37 @@ def test_calibrate_refuses_a_spec_with_unusable_numbers(old, new, match, tmp_pat
     spec = _calibration_spec(tmp_path, example_spec().parent / "example_log.csv", old, new)
     _one_line(capsys, ["calibrate", str(spec), "--out", "cal"], match)
     assert not (tmp_path / "cal").exists()
+
+
+@pytest.mark.parametrize("section, key, value, match", [
+    # each ended in ZeroDivisionError inside the step kernel (V M^2, m r^2, ... underflowed to 0)
+    ("magnet", "magnetization", "1.0e-170", "magnetization = 1e-170 A/m: must be >= 1000 A/m"),
+    ("mo", "radius", "1.0e-110", "radius = 1e-110 m: must be >= 1e-06 m"),
+    ("mo", "mass", "1.0e-320", "mass = 1e-320 kg: must be >= 1e-20 kg"),
+    ("mo", "susceptibility", "1.0e-200", "susceptibility = 1e-200: must be >= 1e-06"),
+    ("fluid", "permittivity", "7.0e-10", "give it relative to eps0, not in F/m"),
+    ("contact", "stribeck_speed", "1.0e-200", "stribeck_speed = 1e-200 m/s: must be >= 1e-06 m/s"),
+    ("drive", "gear_ratio_theta", "1.0e-200", "gear_ratio_theta = 1e-200: must be >= 0.01"),
+    ("drive", "couple_c", "1.0e-20", "couple_c = 1e-20: must be >= 1e-06"),
+    ("magnet", "side_x", "1.0e-320", "side_x = 1e-320 m: must be >= 0.0001 m"),  # silently a plant with no force
+])
+def test_non_physical_plant_parameters_are_refused_with_the_fix(section, key, value, match, tmp_path, capsys,
+                                                                 monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "p.yaml").write_text(f"plant:\n  {section}:\n    {key}: {value}\n")
+    _one_line(capsys, ["run", "--config", "p.yaml", "--seconds", "1", "--out", "r"], match)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["p.yaml"]
+
+
+def test_the_physical_bounds_admit_both_profiles_and_every_shipped_config():
+    from magnav_gym.config import config_root
+    from magnav_gym.params import profile
+
+    profile("P"), profile("R")
+    root = config_root()
+    built = 0
+    for sub in ("env", "tasks"):
+        for f in sorted((root / sub).glob("*.yaml")):
+            make_config(f)
+            built += 1
+    assert built >= 10
