@@ -276,3 +276,20 @@ def test_the_pattern_polish_never_raises_chi2_and_steps_off_a_jag():
     x, c = C._pattern_polish(f, x0, lo, hi)
     assert c < f(x0[None])[0] - 2.0 and c == pytest.approx(f(x[None])[0])  # off the jag (chi2 -2) and downhill
     assert np.allclose(x[:2], ab, atol=0.02) and np.floor(x[2] * 37.0) % 2.0 == 0.0
+
+
+@pytest.mark.slow
+def test_identified_parameters_of_drawn_hidden_sets_lie_within_their_reported_uncertainty():
+    """Issue 25 §2's property on the first 4 of ``recovery_cases`` (mode 1 bench, mode 2 chirp, mode 3 triangle,
+    mode 1 point-to-point; starts 30 % away; 150 frames, a small search): every parameter reported identified
+    lies within 3 of its reported standard deviations of the truth, and none is reported identified at < 1 %
+    with an error > 10 %. The 20-set version (the >= 95 % criterion): benchmarks/bench_calibrate.py --draws 20."""
+    cases = C.recovery_cases(4, frames=C.RECOVERY_FRAMES, search=C.RECOVERY_SEARCH)
+    assert {c["policy"] for c in cases} == {"mode1", "mode2", "mode3"} and len({c["scenario"] for c in cases}) == 4
+    rows = [C._recovery_unit(c) for c in cases]
+    v = C.recovery_verdicts(rows)
+    assert v["identified"] >= 8, v  # the property is about something: k_r0 and the coupling at least, every fit
+    assert v["within_3_std"] == v["identified"] and not v["false_precision"], (v, rows)
+    # the Jacobian alone would have claimed more than the data holds somewhere (why the verdict is the profile's)
+    assert any(p["identified"] == "no" and p["local_rel_std"] is not None and p["local_rel_std"] < 0.5
+               for r in rows for p in r["params"].values())

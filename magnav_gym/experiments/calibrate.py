@@ -30,23 +30,40 @@ synthetic logs ended 60 % off in a secondary basin, and with the multi-start pol
 refits still did. The encoders see only the drive (the MO does not act on the magnet), so a second DE
 over the parameters the encoder channels respond to, on those channels alone with the rest at DE's
 best, gives one start in the drive basin the encoders pick, where the MO parameters need not
-compensate a wrong drive. Its Jacobian J gives the covariance A+ B A+ (A = J^T J, B = J^T S J, S each channel's
-residual variance at the fit: right whether or not the spec's noise levels are the log's) and the
-correlations; a parameter whose standard deviation exceeds ``UNIDENTIFIED_REL`` of its value (or whose
-direction the data does not see at all) is reported as not identifiable, and pairs with |correlation| >
-``TRADE_OFF_CORR`` as trading off. A parameter the Jacobian does not see is scanned across its bounds
-(does it act anywhere?). The latency's chi-square profile is reported; it is identified when the next
-best latency is worse by more than ``LATENCY_DCHI2``.
+compensate a wrong drive. A derivative-free compass search (``_pattern_polish``) then continues from the
+best end: chi2 is jagged where a candidate's contact regime switches at another substep (+-2 between
+neighbouring drag coefficients on issue 25's log), and the forward-difference Jacobian can stop on a jag.
 
-The Jacobian linearises: where chi-square is not a parabola in a parameter, its spread over noise
-realisations is wider. ``bootstrap: B`` (or ``--bootstrap B``) adds a parametric bootstrap: B synthetic
-logs (the fit's replay plus fresh noise at each channel's residual RMS), each refitted from scratch
-through the execution layer (``--backend ray`` fans them out); the verdict takes the larger uncertainty.
+The verdict comes from the data's global behaviour, not from the Jacobian. Every continuous free parameter
+is profiled: held at ``PROFILE_GRID`` values across its bounds and at values stepping geometrically away
+from the fit, the others (and the MO's start) re-optimised at every point by a batched Levenberg-Marquardt
+(``PROFILE_LM_ITERS`` iterations from the fit, or from the fit moved along the covariance's regression
+line where that starts lower), each point at its best latency. The residuals of the profiles are over
+max(stated noise level, the fit's residual RMS) per channel, so a log noisier than the spec says cannot
+sharpen them. The 95 % interval is where the profile stays within ``PROFILE_DCHI2`` = 3.84 (chi2(1)'s 95 %
+quantile, Wilks) of its minimum, the hull of every such point; the reported std is its width / 3.92. A
+parameter whose profile does not rise by 3.84 on both sides within its bounds is **not identifiable**
+(no finite std), whatever the Jacobian says; otherwise its profile std relative to the value gives
+"yes" (< ``IDENTIFIED_REL``) or "weakly" (< ``UNIDENTIFIED_REL``). The Jacobian's sandwich covariance
+A+ B A+ (A = J^T J, B = J^T S J, S each channel's residual variance at the fit) is kept as the *local* std
+(``local_std``), the correlations and the trade-offs (|correlation| > ``TRADE_OFF_CORR``); a parameter the
+Jacobian does not see is also scanned across its bounds with the rest held (``range_scan``). The latency's
+profile is the same rule on its integer range: the continuous parameters re-optimised at every latency,
+identified when only one latency lies within 3.84 of the minimum and the profile rises on both sides (a
+best latency at the range's upper end is not identified; below a lower bound of 0 there is none). The
+profiles cost about as many replays as the fit (measured on issue 25's log: 2 363 plants, 19 s, beside a
+fit of 2 560).
 
-Outputs (``--out``): ``calibration.json`` (values, standard deviations, correlations, latency profile,
-identifiability, optimiser records), ``report.md``, ``residuals.csv``, ``fit.png`` (measured against
-simulated) and ``calibrated.yaml``, the base env config with the fitted values, which
-``gym.make("MagNav-v0", config=...)`` and every command accept. ``magnav calibrate --example`` writes a
+``bootstrap: B`` (or ``--bootstrap B``) adds a parametric bootstrap: B synthetic logs (the fit's replay
+plus fresh noise at each channel's residual RMS), each refitted from scratch through the execution layer
+(``--backend ray`` fans them out); the verdict takes the larger uncertainty (and never makes a flat
+profile identifiable).
+
+Outputs (``--out``): ``calibration.json`` (values, profile intervals and standard deviations, local
+standard deviations, correlations, the profiles, identifiability, optimiser records), ``report.md``,
+``residuals.csv``, ``fit.png`` (measured against simulated), ``profiles.png`` (every profile) and
+``calibrated.yaml``, the base env config with the fitted values, which ``gym.make("MagNav-v0", config=...)``
+and every command accept. ``magnav calibrate --example`` writes a
 synthetic log of this simulator with hidden parameters beside it (``make_example_log``).
 """
 
@@ -69,7 +86,6 @@ LOG_COLUMNS = ("t", "x_cam", "x_m", "theta_m", "x_m_cmd", "theta_cmd")
 OPTIONAL_COLUMNS = ("x_ref",)
 IDENTIFIED_REL, UNIDENTIFIED_REL = 0.1, 0.5  # relative std: below the first 'yes', below the second 'weakly'
 TRADE_OFF_CORR = 0.95
-LATENCY_DCHI2 = 10.0
 SCREEN_NFEV = 10  # least-squares evaluations from each start before the best ends are polished in full
 FULL_POLISHES = 2
 # the screening polish stops when chi2 changes by less than 1e-5 of itself (~0.01 at chi2 ~ 600, far below
@@ -1482,26 +1498,113 @@ def _metrics_md(rep: dict) -> str:
 def recovery_study(n: int, *, backend=None, progress: bool = True) -> list[dict]:
     """How well the shipped example spec recovers ``EXAMPLE_HIDDEN`` over ``n`` noise realisations: the
     example run regenerated with episode seeds 0..n-1 (the camera noise and the plant's start differ), each
-    fitted as the example is. Per fit and parameter: the relative error and the Jacobian's relative std.
-    This is what the uncertainties of a single fit should be judged against."""
+    fitted as the example is. Per fit and parameter: the relative error, the reported (profile) relative std,
+    the local (Jacobian) one and the verdict. This is what the uncertainties of a single fit should be judged
+    against."""
     return ordered_map(backend, _recovery_unit, [{"seed": s} for s in range(n)], "calibrate (recovery fits)",
                        progress)
 
 
+def recovery_fits(cases: list[dict], *, backend=None, progress: bool = True) -> list[dict]:
+    """``recovery_cases``' fits through the execution layer (one unit per case), in order."""
+    return ordered_map(backend, _recovery_unit, cases, "calibrate (recovery fits)", progress)
+
+
+RECOVERY_POLICIES = ("mode1", "mode2", "mode3")
+RECOVERY_SCENARIOS = ("bench", "chirp", "triangle", "point_to_point")
+# the quick recovery fits of issue 25's test (tests/test_calibrate.py, benchmarks/bench_calibrate.py --draws)
+RECOVERY_FRAMES, RECOVERY_SEARCH = 150, {"popsize": 6, "maxiter": 8, "polish_starts": 2}
+
+
+def recovery_cases(n: int, seed: int = 0, *, frames: int | None = None, search: dict | None = None) -> list[dict]:
+    """``n`` hidden parameter sets for ``recovery_study``'s units (issue 25's test): each continuous free
+    parameter of the shipped example spec drawn uniformly in the middle 80 % of its bounds, the latency
+    uniformly in its integer range, and the fit's start 30 % away from the hidden value (the side that stays
+    within the bounds; the sign drawn); the controllers and scenarios cycle through ``RECOVERY_POLICIES`` and
+    ``RECOVERY_SCENARIOS``. ``frames``: fit only the log's first frames; ``search``: spec overrides (popsize,
+    maxiter, polish_starts) for a quicker search."""
+    spec = load_spec(example_spec())
+    rng = np.random.default_rng(seed)
+    cases = []
+    for k in range(n):
+        hidden, start = {}, {}
+        for f in spec.free:
+            if f.integer:
+                hidden[f.param] = int(rng.integers(int(f.lower), int(f.upper) + 1))
+                continue
+            span = f.upper - f.lower
+            v = float(rng.uniform(f.lower + 0.1 * span, f.upper - 0.1 * span))
+            sides = [s for s in ((1.3, 0.7) if rng.random() < 0.5 else (0.7, 1.3)) if f.lower <= v * s <= f.upper]
+            hidden[f.param] = v
+            start[f.param] = float(np.clip(v * (sides[0] if sides else 1.3), f.lower, f.upper))
+        cases.append({"seed": 100 + k, "hidden": hidden, "start": start,
+                      "policy": RECOVERY_POLICIES[k % len(RECOVERY_POLICIES)],
+                      "scenario": RECOVERY_SCENARIOS[k % len(RECOVERY_SCENARIOS)], "frames": frames,
+                      "search": dict(search or {})})
+    return cases
+
+
+def recovery_verdicts(rows: list[dict]) -> dict:
+    """Issue 25's property over recovery fits: of the (fit, parameter) pairs reported identified (yes or
+    weakly), how many lie within 3 reported standard deviations of the truth, and which are reported at a
+    relative std < 1 % with an error > 10 % (false precision)."""
+    ident, within, false_precision, fits_all_within = 0, 0, [], 0
+    for r in rows:
+        ok = True
+        for k, p in r["params"].items():
+            if p["identified"] == "no":
+                continue
+            ident += 1
+            inside = abs(p["error"]) <= 3 * p["rel_std"] * abs(1.0 + p["error"])  # std is of the fitted value
+            within += inside
+            ok &= inside
+            if p["rel_std"] < 0.01 and abs(p["error"]) > 0.10:
+                false_precision.append((r["seed"], k, p["error"], p["rel_std"]))
+        fits_all_within += ok
+    return {"fits": len(rows), "identified": ident, "within_3_std": within, "fits_all_within": fits_all_within,
+            "false_precision": false_precision}
+
+
 def _recovery_unit(unit: dict) -> dict:
+    """One recovery fit: the example's log and spec (``{"seed": s}``) or a ``recovery_cases`` case (its hidden
+    values, controller, scenario, start point, log length and search)."""
     import tempfile
 
+    import yaml
+
+    hidden = dict(unit.get("hidden") or EXAMPLE_HIDDEN)
     with tempfile.TemporaryDirectory() as d:
-        log = make_example_log(Path(d) / "log.csv", seed=int(unit["seed"]))
+        log = make_example_log(Path(d) / "log.csv", hidden=hidden, seed=int(unit["seed"]),
+                               policy=unit.get("policy", "mode3"), scenario=unit.get("scenario", "bench"))
+        raw = load_yaml(example_spec())
+        if unit.get("frames"):
+            full = read_log(log)
+            k = int(unit["frames"])
+            write_log(log, RunLog(full.t[:k], full.x_cam[:k], full.x_m[:k], full.theta_m[:k], full.cmd[:k],
+                                  None if full.x_ref is None else full.x_ref[:k]))
+        raw["log"] = str(log)
+        if unit.get("scenario"):
+            raw["base"] = f"tasks/{unit['scenario']}.yaml"
+        if unit.get("start"):
+            raw["free"] = [{**f, "start": unit["start"][f["param"]]} if f["param"] in unit["start"] else f
+                           for f in raw["free"]]
+        raw |= unit.get("search") or {}
         spec = Path(d) / "spec.yaml"
-        spec.write_text(example_spec().read_text().replace("log: example_log.csv", f"log: {log}"))
+        spec.write_text(yaml.safe_dump(raw, sort_keys=False))
         rep = json.loads((calibrate(spec, out=Path(d) / "fit", quiet=True, progress=False)
                           / "calibration.json").read_text())
-    out = {"seed": int(unit["seed"]), "latency": rep["latency"]["value"], "wall_seconds": rep["wall_seconds"]}
-    for k, v in EXAMPLE_HIDDEN.items():
+    out = {"seed": int(unit["seed"]), "policy": unit.get("policy", "mode3"), "scenario": unit.get("scenario", "bench"),
+           "latency": rep["latency"]["value"], "latency_true": hidden.get("sensor.latency_frames"),
+           "latency_identified": rep["latency"]["identified"], "wall_seconds": rep["wall_seconds"],
+           "profile_seconds": rep["profile_cost"]["seconds"], "frames": rep["frames"], "params": {}}
+    for k, v in hidden.items():
         if k in rep["parameters"]:
             p = rep["parameters"][k]
-            out[k] = {"error": p["value"] / v - 1.0, "rel_std": p["rel_std"], "identified": p["identified"]}
+            rel = p["rel_std"] if p["rel_std"] is not None else math.inf
+            out["params"][k] = {"true": v, "value": p["value"], "error": p["value"] / v - 1.0, "rel_std": rel,
+                                "local_rel_std": p["local_rel_std"], "identified": p["identified"],
+                                "interval95": p["interval95"]}
+            out[k] = out["params"][k]  # (the former flat layout, read by the benchmark's table)
     return out
 
 
