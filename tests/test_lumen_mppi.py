@@ -90,7 +90,7 @@ def test_oracle_model_predicts_the_env_reward_sum(arc_env):
     """With the env's own integration (substep_factor 1) the rollout of a sequence from the env's state costs
     exactly -(the env's rewards) of that sequence: the planner and the env are one model."""
     pol = LumenMPPI(arc_env, samples=3, horizon=6, substep_factor=1, reach=0.02)  # the env's model, no extra term
-    coarse = LumenMPPI(arc_env, samples=3, horizon=6)
+    coarse = LumenMPPI(arc_env, samples=3, horizon=6, reach=0.02)
     obs, _ = arc_env.reset(seed=2)
     mode1, st = LumenMode1(arc_env), None
     for _ in range(10):  # off the start state: the MO moving

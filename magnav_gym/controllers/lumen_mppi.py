@@ -16,7 +16,7 @@ information-theoretic form of MPPI). Every control step it
    integral, the floor and side-wall load integrals, the action rate, the safety cost's weight, and the lost
    penalty (w_l x the frames left, once; a rollout stops costing once lost or at the goal, as an episode ends),
    S_k = -sum of the rewards over the horizon. One planner-only term: a frame that ends with the MO farther than
-   ``reach`` (8 mm) from the magnet in x-y costs w_l ((d - reach) / e_s)^2 more (w_l the env's lost weight, e_s
+   ``reach`` (5 mm) from the magnet in x-y costs w_l ((d - reach) / e_s)^2 more (w_l the env's lost weight, e_s
    its 1 mm error scale); the env loses the MO only at 20 mm. Without it the
    planner trades tracking for load the way the reward invites (pulling the magnet off the MO lowers the floor
    load N far more than the 1-2 mm of error costs, the side wall taking the lateral load: measured on
@@ -55,7 +55,7 @@ from ..physics import lumen_plant as LP
 from ..physics.lumen_geometry import reference_point
 
 DEFAULTS = {"samples": 128, "horizon": 10, "temperature": 1.0, "sigma": (0.02, 0.02, 0.05, 0.05),
-            "substep_factor": 4, "reach": 0.008, "smoothing": 0.8}
+            "substep_factor": 4, "reach": 0.005, "smoothing": 0.8}
 
 
 def _env_of(env):
@@ -308,3 +308,95 @@ class LumenMPPI:
         nxt[-1, :2] += (refs[-1, :2] - refs[-2, :2]) / self.range[:2]  # the tail follows the reference
         nxt = np.clip(nxt, -1.0, 1.0)[None]
         return (act if single else act[None]), nxt
+
+
+def run_episode(env, controller: str, seed: int, kw: dict) -> dict:
+    """One episode of seed ``seed`` on ``env`` (a gym.make of a MagNav-Lumen id) by LumenMPPI (planner seed =
+    episode seed, ``kw`` its arguments) or ``"mode1"``: ``info["metrics"]``, lost, steps and the controller's
+    predict time per step (wall clock and process CPU)."""
+    import time
+
+    from .lumen_modes import LumenMode1
+
+    pol = LumenMPPI(env, seed=seed, **kw) if controller == "mppi" else LumenMode1(env)
+    obs, _ = env.reset(seed=seed)
+    state, start, steps, spent, cpu = None, np.ones(1, dtype=bool), 0, 0.0, 0.0
+    while True:
+        t0, c0 = time.perf_counter(), time.process_time()
+        act, state = pol.predict(obs, state, start, True)
+        spent += time.perf_counter() - t0
+        cpu += time.process_time() - c0
+        start[:] = False
+        obs, _, te, tr, info = env.step(act)
+        steps += 1
+        if te or tr:
+            break
+    return {"id": env.spec.id if env.spec is not None else "?", "controller": controller, "seed": seed,
+            **{key: float(v) for key, v in info["metrics"].items()}, "lost": bool(info["lost"]), "steps": steps,
+            "ms_per_step": 1e3 * spent / steps, "cpu_ms_per_step": 1e3 * cpu / steps}
+
+
+def summary_table(rows: list[dict]) -> str:
+    """A markdown table of result rows (``main``'s JSON lines): per id and controller, the number of trials,
+    successes, losses and the means (min-max of ms/step)."""
+    groups: dict = {}
+    for r in rows:
+        groups.setdefault((r["id"], r["controller"]), []).append(r)
+    out = ["| id | controller | trials | success | lost | Er mm | ErMax mm | cross mm | NMax uN | N_side_max uN | "
+           "wall ms/step (min-max) | cpu ms/step |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for (env_id, ctl), g in groups.items():
+        m = {k: float(np.mean([r[k] for r in g])) for k in ("Er", "ErMax", "cross_rms", "NMax", "N_side_max",
+                                                           "ms_per_step", "cpu_ms_per_step")}
+        ms = [r["ms_per_step"] for r in g]
+        out.append(f"| {env_id} | {ctl} | {len(g)} | {sum(r['success'] for r in g):.0f} | "
+                   f"{sum(r['lost'] for r in g)} | {m['Er'] * 1e3:.3f} | {m['ErMax'] * 1e3:.3f} | "
+                   f"{m['cross_rms'] * 1e3:.3f} | {m['NMax'] * 1e6:.3f} | {m['N_side_max'] * 1e6:.3f} | "
+                   f"{m['ms_per_step']:.1f} ({min(ms):.1f}-{max(ms):.1f}) | {m['cpu_ms_per_step']:.1f} |")
+    return "\n".join(out)
+
+
+def main(argv=None) -> int:
+    """``python -m magnav_gym.controllers.lumen_mppi --episodes 20 --out results.jsonl``: LumenMPPI (or
+    ``--controller mode1``) on the registered MagNav-Lumen ids, one JSON line per episode appended to ``--out``
+    (so runs over seed ranges can be merged), then the summary table; ``--table FILE ...`` only prints the table
+    of earlier runs."""
+    import argparse
+    import json
+
+    import magnav_gym  # noqa: F401 - registers the ids
+    from ..registration import LUMEN_TASKS
+
+    ap = argparse.ArgumentParser(description="LumenMPPI on the registered MagNav-Lumen tasks")
+    ap.add_argument("--episodes", type=int, default=20)
+    ap.add_argument("--seed", type=int, default=0, help="first episode seed (the planner's seed is the same)")
+    ap.add_argument("--ids", nargs="*", default=list(LUMEN_TASKS))
+    ap.add_argument("--controller", choices=("mppi", "mode1"), default="mppi")
+    ap.add_argument("--samples", type=int, default=DEFAULTS["samples"])
+    ap.add_argument("--horizon", type=int, default=DEFAULTS["horizon"])
+    ap.add_argument("--out", help="append one JSON line per episode to this file")
+    ap.add_argument("--table", nargs="+", metavar="FILE", help="print the summary of earlier --out files and stop")
+    a = ap.parse_args(argv)
+    if a.table:
+        rows = [json.loads(line) for f in a.table for line in open(f) if line.strip()]
+        print(summary_table(rows))
+        return 0
+    if a.episodes < 1:
+        raise SystemExit("--episodes must be >= 1")
+    import gymnasium as gym
+
+    rows = []
+    kw = {"samples": a.samples, "horizon": a.horizon}
+    envs = {env_id: gym.make(env_id) for env_id in a.ids}
+    for seed in range(a.seed, a.seed + a.episodes):  # seed-major: a run cut short covers every id alike
+        for env_id, env in envs.items():
+            r = run_episode(env, a.controller, seed, kw)
+            rows.append(r)
+            if a.out:
+                with open(a.out, "a") as fh:
+                    fh.write(json.dumps(r) + "\n")
+    print(summary_table(rows))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
