@@ -49,6 +49,7 @@ def main(argv=None) -> int:
     rounds = ap.parse_args(argv).rounds
     rng = np.random.default_rng(0)
     calls = 0
+    O.FEATURES_PARALLEL_THRESHOLD = 64  # the envs thread the kernel only from 8192 envs; cover it at 70
     for walls in O.WALLS:
         params = O.PathObservationParams(lookahead=(0.0, 0.001, 0.03, 0.1), walls=walls)
         for n in (3, 70):  # serial and threaded

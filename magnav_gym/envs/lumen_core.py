@@ -59,6 +59,154 @@ def _reference_batch(rows, t, points, tangents, n_points, ds, out):
         out[i, 4] = sv
 
 
+# the scalar constants of _post_step (built once per core, each the reference implementation's expression)
+(_C_T, _C_SIGMA, _C_TN, _C_NS, _C_SIDE_LIM, _C_LOST_DIST, _C_GOAL_TOL, _C_TRACK_W, _C_TRACK_D, _C_NORMAL_W,
+ _C_NORMAL_D, _C_SIDE_W, _C_SIDE_D, _C_RATE_W, _C_LOST_W, _C_COST_W, _C_RES_X, _C_RES_T, _C_BOUND) = range(19)
+
+
+@nb.njit(cache=True)
+def _pre_step(raw, a, command, incremental, rng, step, frame, period, rows, points, tangents, n_points, ds,
+              ref_now, ref, npos, block):
+    """Before the plant: clip the actions into ``a``, set the drive setpoints, move the frame's start reference
+    to ``ref[:, :4]`` and write its end (``ref_now``, ``ref[:, 4:]``). Returns the flat index of the first
+    non-finite action (then nothing is changed), else -2 when some env's noise block is used up (the caller
+    draws its next block), else -1."""
+    n = raw.shape[0]
+    for i in range(n):
+        for j in range(4):
+            if not np.isfinite(raw[i, j]):
+                return 4 * i + j
+    for i in range(n):
+        for j in range(4):
+            v = min(max(raw[i, j], -1.0), 1.0)
+            a[i, j] = v
+            if incremental:
+                command[i, j] = min(max(command[i, j] + v * step[j], -rng[j]), rng[j])
+            else:
+                command[i, j] = v * rng[j]
+        m = n_points[i]
+        x, y, vx, vy, sv = reference_point(rows[i], (frame[i] + 1) * period, points[i, :m], tangents[i, :m],
+                                           ds[i])
+        for j in range(4):
+            ref[i, j] = ref_now[i, j]
+        ref_now[i, 0] = x
+        ref_now[i, 1] = y
+        ref_now[i, 2] = vx
+        ref_now[i, 3] = vy
+        ref_now[i, 4] = sv
+        for j in range(4):
+            ref[i, 4 + j] = ref_now[i, j]
+    for i in range(n):
+        if npos[i] >= block:
+            return -2
+    return -1
+
+
+@nb.njit(cache=True)
+def _post_step(s, d, a, prev_action, cam, nblock, npos, goal, route_length, frame, max_frames, acc, along_acc,
+               success_acc, ref_now, obs, inv, c, terms, cost, reward, along, cross, flags):
+    """After the plant, per env: the camera frame (noise, latency), the reward terms, cost, lost / success /
+    end flags, the metric accumulators and the rig's observation entries of ``obs`` (scaled, clipped; the
+    path-frame block is the feature kernel's). ``flags`` rows: lost, nonfinite, success, terminated,
+    truncated. Returns the number of envs with a finite state (their observation rows are written)."""
+    n = s.shape[0]
+    T, sigma, bound = c[_C_T], c[_C_SIGMA], c[_C_BOUND]
+    rx, rt = c[_C_RES_X], c[_C_RES_T]
+    lat = cam.shape[1] - 1
+    ncol = obs.shape[1]
+    n_ok = 0
+    for i in range(n):
+        frame[i] += 1
+        ok = True
+        for j in range(s.shape[1]):
+            if not np.isfinite(s[i, j]):
+                ok = False
+        for j in range(d.shape[1]):
+            if not np.isfinite(d[i, j]):
+                ok = False
+        al = d[i, LP.D_ALONG]
+        cr = d[i, LP.D_CROSS]
+        along[i] = al
+        cross[i] = cr
+        if ok:
+            n_ok += 1
+            for k in range(lat, 0, -1):
+                cam[i, k, 0] = cam[i, k - 1, 0]
+                cam[i, k, 1] = cam[i, k - 1, 1]
+            p = npos[i]
+            cam[i, 0, 0] = s[i, LP.S_X] + sigma * nblock[i, p, 0]
+            cam[i, 0, 1] = s[i, LP.S_Y] + sigma * nblock[i, p, 1]
+            npos[i] = p + 1
+        dist_m = math.hypot(s[i, LP.S_X] - s[i, LP.S_X_M], s[i, LP.S_Y] - s[i, LP.S_Y_M])
+        lost = (not ok) or dist_m > c[_C_LOST_DIST] or not (al >= 0.0 and al <= route_length[i])
+        succ = (not lost) and (math.hypot(s[i, LP.S_X] - goal[i, 0], s[i, LP.S_Y] - goal[i, 1])
+                               <= c[_C_GOAL_TOL])
+        t_lost = c[_C_LOST_W] * (max_frames - frame[i]) if lost else 0.0
+        if ok:
+            side_rms = math.sqrt(max(d[i, LP.D_N_SIDE2_INT], 0.0) / T)
+            cst = d[i, LP.D_N_EXCESS_INT] / c[_C_TN] + max(0.0, side_rms - c[_C_SIDE_LIM]) / c[_C_NS]
+            t_track = c[_C_TRACK_W] * d[i, LP.D_E2_INT] / c[_C_TRACK_D]
+            t_normal = c[_C_NORMAL_W] * d[i, LP.D_N2_INT] / c[_C_NORMAL_D]
+            t_side = c[_C_SIDE_W] * d[i, LP.D_N_SIDE2_INT] / c[_C_SIDE_D]
+            q = 0.0
+            for j in range(4):
+                e = a[i, j] - prev_action[i, j]
+                q += e * e
+            t_rate = c[_C_RATE_W] * q
+            t_exc = c[_C_COST_W] * cst
+        else:
+            cst = t_track = t_normal = t_side = t_rate = t_exc = 0.0
+        terms[0, i] = t_track
+        terms[1, i] = t_normal
+        terms[2, i] = t_side
+        terms[3, i] = t_rate
+        terms[4, i] = t_lost
+        terms[5, i] = t_exc
+        cost[i] = cst
+        reward[i] = ((((t_track + t_normal) + t_side) + t_rate) + t_lost) + t_exc
+        if ok:
+            acc[i, _E2] += d[i, LP.D_E2_INT]
+            acc[i, _EMAX] = max(acc[i, _EMAX], d[i, LP.D_E_MAX])
+            acc[i, _N2] += d[i, LP.D_N2_INT]
+            acc[i, _NMAX] = max(acc[i, _NMAX], d[i, LP.D_N_MAX])
+            acc[i, _NS2] += d[i, LP.D_N_SIDE2_INT]
+            acc[i, _NSMAX] = max(acc[i, _NSMAX], d[i, LP.D_N_SIDE_MAX])
+            acc[i, _STIME] += d[i, LP.D_SIDE_TIME]
+            acc[i, _CROSS2] += cr * cr
+            along_acc[i] = al
+            # the rig's entries (the path-frame block is written by the feature kernel)
+            obs[i, 0] = cam[i, lat, 0]
+            obs[i, 1] = cam[i, lat, 1]
+            e0, e1, e2, e3 = s[i, LP.S_X_M], s[i, LP.S_Y_M], s[i, LP.S_PSI], s[i, LP.S_THETA_M]
+            if rx > 0:
+                e0 = np.rint(e0 / rx) * rx
+                e1 = np.rint(e1 / rx) * rx
+            if rt > 0:
+                e2 = np.rint(e2 / rt) * rt
+                e3 = np.rint(e3 / rt) * rt
+            obs[i, 2] = e0
+            obs[i, 3] = e1
+            obs[i, 4] = e2
+            obs[i, 5] = e3
+            for j in range(4):
+                obs[i, 6 + j] = ref_now[i, j]
+                obs[i, ncol - 4 + j] = prev_action[i, j]
+            for j in range(10):
+                obs[i, j] = min(max(obs[i, j] * inv[j], -bound), bound)
+            for j in range(ncol - 4, ncol):
+                obs[i, j] = min(max(obs[i, j] * inv[j], -bound), bound)
+        acc[i, _K] += 1.0
+        for j in range(4):
+            prev_action[i, j] = a[i, j]
+        success_acc[i] = succ
+        flags[0, i] = lost
+        flags[1, i] = not ok
+        flags[2, i] = succ
+        flags[3, i] = lost or succ
+        flags[4, i] = not (lost or succ) and frame[i] >= max_frames
+    return n_ok
+
+
 class LumenLayout:
     """Names, units, scales and ``index`` of the observation (obs = value / scale, clipped to +-10)."""
 
@@ -138,6 +286,17 @@ class LumenCore:
         self._plant_lumens = [LP.Lumen(*blank.target())] * n
         self.plant_lumen = LP.LumenBatch.of(self._plant_lumens)
         self.observer = LumenObserver([blank] * n, n, cfg.observation)
+        self._incremental = a.mode == "incremental"
+        self._all = np.arange(n, dtype=np.int64)
+        rw, T, n_s, sens = cfg.reward, self.period, self.n_s, pp.sensor
+        consts = {_C_T: T, _C_SIGMA: sens.position_noise, _C_TN: T * n_s, _C_NS: n_s, _C_SIDE_LIM: self.side_limit,
+                  _C_LOST_DIST: cfg.termination.lost_distance, _C_GOAL_TOL: cfg.task.goal_tolerance,
+                  _C_TRACK_W: -rw.tracking_weight, _C_TRACK_D: T * rw.error_scale**2,
+                  _C_NORMAL_W: -rw.normal_weight, _C_NORMAL_D: T * n_s * n_s, _C_SIDE_W: -rw.side_weight,
+                  _C_SIDE_D: T * n_s * n_s, _C_RATE_W: -rw.action_rate_weight, _C_LOST_W: -rw.lost_weight,
+                  _C_COST_W: -rw.cost_weight, _C_RES_X: sens.encoder_resolution_x,
+                  _C_RES_T: sens.encoder_resolution_theta, _C_BOUND: OBS_BOUND}
+        self._consts = np.array([float(consts[k]) for k in range(len(consts))])
 
     # ------------------------------------------------------------------------------------------ reset
     def reset_env(self, i: int, seed: int | None) -> dict:
@@ -222,75 +381,64 @@ class LumenCore:
 
     def step(self, actions):
         """Advance every env one frame. Returns (obs float32 (N, d), reward (N,), terminated (N,), truncated (N,),
-        info dict of (N,) arrays: the reward terms, cost, loads, flags)."""
-        a = self.apply_actions(actions)
-        cfg, rw, n = self.config, self.config.reward, self.n
-        t1 = (self.frame + 1) * self.period
-        self.ref[:, :4] = self.ref_now[:, :4]
+        info dict of (N,) arrays: the reward terms, cost, loads, flags).
+
+        Hot path: one compiled call before the plant (actions, setpoints, references), the plant, one compiled
+        call after it (camera, reward terms, cost, flags, metric accumulators, the rig's observation entries),
+        the feature kernel; the arithmetic is the reference implementation's, operation for operation (the
+        trajectories and observations are identical to it, tests/test_lumen_env.py)."""
+        n = self.n
+        raw = np.asarray(actions, dtype=np.float64)
+        if raw.size != 4 * n or raw.ndim not in (1, 2) or raw.shape[-1] != 4:
+            raise UserInputError(f"actions must have shape ({n}, 4) (a_x, a_y, a_psi, a_theta) per env"
+                                 + (" or (4,)" if n == 1 else "") + f", got {raw.shape}")
+        raw = np.ascontiguousarray(raw.reshape(n, 4))
+        a = np.empty((n, 4))
         b = self.plant_lumen
-        _reference_batch(self.row_arr, t1, b.points, b.tangents, b.n_points, b.ds, self.ref_now)
-        self.ref[:, 4:] = self.ref_now[:, :4]
+        bad = _pre_step(raw, a, self.command, self._incremental, self.range, self.step_size, self.frame,
+                        self.period, self.row_arr, b.points, b.tangents, b.n_points, b.ds, self.ref_now, self.ref,
+                        self._npos, NOISE_BLOCK)
+        if bad < -1:  # some env's noise block is used up: draw its next one (its own stream), then step
+            for i in np.flatnonzero(self._npos >= NOISE_BLOCK):
+                self._nblock[i] = self.noise[i].standard_normal((NOISE_BLOCK, 2))
+                self._npos[i] = 0
+        elif bad >= 0:
+            i, j = divmod(bad, 4)
+            raise UserInputError(f"action contains a non-finite value {float(raw[i, j])!r} at index "
+                                 f"{(int(i), int(j)) if n > 1 else int(j)}: actions must be finite numbers in "
+                                 "[-1, 1] (a diverged policy?)")
         LP.advance(self.state, self.command, self.packed, self.lpacked, self.ref, self.tables, self.plant_lumen,
                    self.substeps, self.substep, self.diag)
-        self.frame += 1
-        s, d, T = self.state, self.diag, self.period
-        nonfinite = ~(np.all(np.isfinite(s), axis=1) & np.all(np.isfinite(d), axis=1))
-        ok = ~nonfinite
-        sigma = cfg.plant.sensor.position_noise
-        self.cam[ok, 1:] = self.cam[ok, :-1].copy()
-        for i in np.flatnonzero(ok & (self._npos >= NOISE_BLOCK)):
-            self._nblock[i] = self.noise[i].standard_normal((NOISE_BLOCK, 2))
-            self._npos[i] = 0
-        iok = np.flatnonzero(ok)
-        self.cam[iok, 0] = s[iok][:, [LP.S_X, LP.S_Y]] + sigma * self._nblock[iok, self._npos[iok]]
-        self._npos[iok] += 1
-        n_s = self.n_s
-        with np.errstate(invalid="ignore"):
-            side_rms = np.sqrt(np.maximum(d[:, LP.D_N_SIDE2_INT], 0.0) / T)
-            cost = d[:, LP.D_N_EXCESS_INT] / (T * n_s) + np.maximum(0.0, side_rms - self.side_limit) / n_s
-            along, cross = d[:, LP.D_ALONG].copy(), d[:, LP.D_CROSS].copy()
-            dist_m = np.hypot(s[:, LP.S_X] - s[:, LP.S_X_M], s[:, LP.S_Y] - s[:, LP.S_Y_M])
-            lost = nonfinite | (dist_m > cfg.termination.lost_distance) | ~(
-                (along >= 0.0) & (along <= self.route_length))
-            success = ~lost & (np.hypot(s[:, LP.S_X] - self.goal[:, 0], s[:, LP.S_Y] - self.goal[:, 1])
-                               <= cfg.task.goal_tolerance)
-            terms = {
-                "tracking": -rw.tracking_weight * d[:, LP.D_E2_INT] / (T * rw.error_scale**2),
-                "normal_force": -rw.normal_weight * d[:, LP.D_N2_INT] / (T * n_s * n_s),
-                "side_wall": -rw.side_weight * d[:, LP.D_N_SIDE2_INT] / (T * n_s * n_s),
-                "action_rate": -rw.action_rate_weight * np.sum((a - self.prev_action) ** 2, axis=1),
-                "lost": np.where(lost, -rw.lost_weight * (self.max_frames - self.frame), 0.0),
-                "excess": -rw.cost_weight * cost,
-            }
-        for k in TERMS:
-            if k != "lost":
-                terms[k] = np.where(nonfinite, 0.0, terms[k])
-        cost = np.where(nonfinite, 0.0, cost)
-        reward = terms["tracking"].copy()
-        for k in TERMS[1:]:
-            reward += terms[k]
-        acc = self.acc
-        for col, src, op in ((_E2, LP.D_E2_INT, np.add), (_EMAX, LP.D_E_MAX, np.maximum),
-                             (_N2, LP.D_N2_INT, np.add), (_NMAX, LP.D_N_MAX, np.maximum),
-                             (_NS2, LP.D_N_SIDE2_INT, np.add), (_NSMAX, LP.D_N_SIDE_MAX, np.maximum),
-                             (_STIME, LP.D_SIDE_TIME, np.add)):
-            acc[ok, col] = op(acc[ok, col], d[ok, src])
-        acc[ok, _CROSS2] += cross[ok] ** 2
-        acc[:, _K] += 1.0
-        self.along[ok] = along[ok]
-        idx = np.flatnonzero(ok)
-        if len(idx):
-            self._observe(idx)
+        terms = np.empty((len(TERMS), n))
+        cost, reward = np.empty(n), np.empty(n)
+        along, cross = np.empty(n), np.empty(n)
+        flags = np.empty((5, n), dtype=np.bool_)  # lost, nonfinite, success, terminated, truncated
+        n_ok = _post_step(self.state, self.diag, a, self.prev_action, self.cam, self._nblock, self._npos,
+                          self.goal, self.route_length, self.frame, self.max_frames, self.acc, self.along,
+                          self.success, self.ref_now, self.obs, self.inv, self._consts, terms, cost, reward,
+                          along, cross, flags)
+        if n_ok == n:
+            self._features(self._all, self.obs)
+            self.last_obs[:] = self.obs
+        elif n_ok:
+            idx = np.flatnonzero(~flags[1])
+            o = self.obs[idx]
+            self._features(idx, o)
+            self.last_obs[idx] = o
         obs = self.last_obs.copy()  # non-finite envs keep their last observation
-        self.prev_action[:] = a
-        self.success[:] = success
-        terminated = lost | success
-        truncated = ~terminated & (self.frame >= self.max_frames)
-        info = {f"reward/{k}": v for k, v in terms.items()}
+        d = self.diag
+        info = {f"reward/{k}": terms[j] for j, k in enumerate(TERMS)}
         info.update(cost=cost, normal_force=d[:, LP.D_N].copy(), side_force=d[:, LP.D_N_SIDE].copy(),
                     regime=d[:, LP.D_REGIME].copy(), ref=self.ref_now[:, :2].copy(), along=along, cross=cross,
-                    state=s.copy(), step_log=d.copy(), lost=lost, nonfinite=nonfinite, success=success)
-        return obs, reward, terminated, truncated, info
+                    state=self.state.copy(), step_log=d.copy(), lost=flags[0], nonfinite=flags[1],
+                    success=flags[2])
+        return obs, reward, flags[3], flags[4], info
+
+    def _features(self, idx: np.ndarray, out: np.ndarray) -> None:
+        """The path-frame block (scaled, clipped) of envs ``idx`` into ``out`` rows (one per env of idx), from
+        the camera's delayed x-y and s*; inputs finite (the step's envs with a finite state)."""
+        self.observer.compute_unchecked(np.ascontiguousarray(self.cam[:, -1]), np.ascontiguousarray(self.ref_now[:, 4]),
+                                        out, idx, self.layout.path_col)
 
     def _observe(self, idx: np.ndarray) -> None:
         """Write the observation rows of envs ``idx`` into ``last_obs``."""

@@ -47,12 +47,15 @@ import numpy as np
 
 from ..params import ParameterError, UserInputError
 from ..physics.lumen_geometry import LumenArrays, _path_of, lumen_closest, path_point
-from ..physics.plant import PARALLEL_THRESHOLD
 from .spaces import LENGTH_SCALE, OBS_BOUND, OFFSET_SCALE
 
 CROSS_SCALE = 0.002  # m: observation unit of cross-track error and wall distances (w/2 is 1.5-2.5 mm)
 WALLS = ("lumen", "route")
 CURVATURE_SCALE = 100.0  # 1/m: observation unit of curvature (radius 10 mm = 1)
+# the threaded feature kernel from this many envs: ~1 us per env serially, so a 1024-env batch is one short call
+# (~1 ms) that a preempted worker thread on the shared 2-core machine made 10x slower threaded (measured,
+# benchmarks/bench_lumen_env.py); the serial kernel up to here
+FEATURES_PARALLEL_THRESHOLD = 8192
 
 
 def _f(default, unit, doc=""):
@@ -452,7 +455,19 @@ class LumenObserver:
             i = int(envs[bad])
             raise UserInputError(f"LumenObserver.compute: env {i} has a non-finite MO position {xy[i].tolist()} "
                                  f"or reference arc length {float(s_star[i])!r}; give finite values in metres")
-        kernel = path_features_parallel if len(envs) >= PARALLEL_THRESHOLD else path_features_serial
+        self._run(xy, s_star, out, envs, col0, scaled)
+        return out
+
+    def compute_unchecked(self, xy: np.ndarray, s_star: np.ndarray, out: np.ndarray, envs: np.ndarray,
+                          col0: int) -> None:
+        """``compute(xy, s_star, out, envs=envs, col0=col0, scaled=True)`` without its checks, for an env's hot
+        path: xy (N, 2) and s_star (N,) float64 C-contiguous and finite at ``envs`` (int64), ``out`` float64
+        with len(envs) rows."""
+        self._run(xy, s_star, out, envs, col0, True)
+
+    def _run(self, xy, s_star, out, envs, col0, scaled) -> None:
+        nf = len(self.layout)
+        kernel = path_features_parallel if len(envs) >= FEATURES_PARALLEL_THRESHOLD else path_features_serial
         kernel(out[:, col0:col0 + nf], self.layout.inv_scales if scaled else self._ones,
                OBS_BOUND if scaled else math.inf, xy, s_star, self.track, envs, self.slot, self._pts, self._ss,
                self._pstart, self._npath, self._jc, self._jr, self._jw, self._hw, self._tpts, self._ttan,
@@ -460,7 +475,6 @@ class LumenObserver:
                self._fork_s, self._fork_end, self._fork_side, self._nfork, self._e2, self._e1, self._e3,
                self.layout.lookahead, float(self.layout.params.fork_range),
                self.layout.params.walls == "route")
-        return out
 
 
 def path_features(arrays: LumenArrays, xy, s_star, params: PathObservationParams | None = None) -> np.ndarray:
