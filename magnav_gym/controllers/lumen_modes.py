@@ -626,6 +626,7 @@ def main(argv=None) -> int:
     ap.add_argument("--single", action="store_true", help="run the episodes one by one on gym.make(id) instead "
                     "of one batch on the native vector env (the same numbers, slower)")
     ap.add_argument("--markdown", action="store_true", help="print a Markdown table")
+    ap.add_argument("--json", default=None, help="also write every trial's row to this JSON file")
     a = ap.parse_args(argv)
     if a.episodes < 1:
         raise SystemExit("--episodes must be >= 1")
@@ -639,6 +640,7 @@ def main(argv=None) -> int:
     else:
         print(_row(heads))
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    trials: dict = {}
     for env_id in a.ids:
         for ctl in a.controllers:
             t0 = time.perf_counter()
@@ -650,6 +652,7 @@ def main(argv=None) -> int:
                 rows = run_batch(env_id, ctl, seeds)
             s = summarise(rows)
             wall = time.perf_counter() - t0
+            trials[f"{env_id} {ctl}"] = [{"seed": k, **r} for k, r in zip(seeds, rows)]
             cells = [env_id, ctl] + [f"{s['success']:.1%} ({round(s['success'] * s['n'])}/{s['n']})"] + \
                 [fmt.format(s[k]) for k, _, fmt in COLUMNS[1:]] + [f"{wall:.0f}"]
             if a.markdown:
@@ -657,6 +660,11 @@ def main(argv=None) -> int:
             else:
                 print(_row(cells), flush=True)
     load2 = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    if a.json:
+        import json
+
+        with open(a.json, "w", encoding="utf-8") as fh:
+            json.dump(trials, fh)
     print(f"(load average {load:.2f} at the start, {load2:.2f} at the end; {os.cpu_count()} cores)")
     return 0
 
