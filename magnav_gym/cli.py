@@ -49,7 +49,7 @@ def run_episode(scenario: str = "mc", seed: int = 0, seconds: float | None = Non
             f"NMax {m['NMax'] * 1e6:.3f} uN | N_rms {m['N_rms'] * 1e6:.3f} uN | "
             f"{'terminated' if term else 'truncated'} | {len(rows['t'])} steps in {wall:.2f} s")
     result = {"metrics": m, "terminated": bool(term), "steps": len(rows["t"]), "wall_seconds": wall,
-              "perturbation": info0["perturbation"]}
+              "perturbation": env.unwrapped.perturbation}
     if out:
         outdir = Path(out)
         outdir.mkdir(parents=True, exist_ok=True)
@@ -243,7 +243,7 @@ def _advice(cmd: str, exc: BaseException) -> str:
         if cmd == "evaluate":
             if "--allow-pickle" not in msg:
                 msg += " (pass --allow-pickle only if you trust the file)"
-        else:
+        elif "magnav evaluate" not in msg:
             msg = msg.replace("--allow-pickle", "`magnav evaluate --allow-pickle`")
     return msg
 

@@ -19,6 +19,7 @@ from gymnasium.vector import AutoresetMode
 import magnav_gym  # noqa: F401
 from magnav_gym.envs.magnav_env import MagNavEnv
 from magnav_gym.envs.vector_env import MagNavVectorEnv
+from magnav_gym.physics import REFERENCE_FIELDS
 from magnav_gym.registration import TASKS
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -174,6 +175,52 @@ def test_torchrl_gym_wrapper_and_info_reader():
             tv.set_info_dict_reader(default_info_dict_reader(["cost"], spec=[Unbounded((2,), dtype=torch.float64)]))
             td = tv.rollout(15, break_when_any_done=False)
             assert td.batch_size == (2, 15) and td["next", "done"].sum() >= 4  # across autoresets
+
+
+def test_reset_info_keys_are_step_info_keys():
+    """Gymnasium's vector envs merge a sub-env's reset info into the step info at an autoreset, and torchrl
+    fixes its info spec at the first reset: every reset key must come in every step (issue 25 §3.3)."""
+    env = gym.make("MagNav-v0", overrides={"scenario.horizon": 0.1})
+    _, r_info = env.reset(seed=0)
+    _, _, _, _, s_info = env.step(np.zeros(2, np.float32))
+    assert set(r_info) <= set(s_info) and "state" in r_info
+    assert set(env.unwrapped.perturbation) == {d.param for d in env.unwrapped.config.randomization.perturbations}
+    assert env.unwrapped.reference.shape == (len(REFERENCE_FIELDS),)
+    venv = MagNavVectorEnv(2, overrides={"scenario.horizon": 0.1})
+    _, vr = venv.reset(seed=0)
+    _, _, _, _, vs = venv.step(np.zeros((2, 2)))
+    assert set(vr) <= set(vs)
+
+
+def test_torchrl_batched_gym_env_of_single_envs_runs_across_autoresets():
+    """What torchrl's ``GymEnv("MagNav-v0", num_envs=n)`` builds (a Gymnasium vector env of single envs,
+    same-step autoreset), in-process: the rollout crosses autoresets (KeyError 'perturbation' before)."""
+    pytest.importorskip("torchrl")
+    from torchrl.envs import GymWrapper
+    from torchrl.envs.libs.gym import set_gym_backend
+
+    def make():
+        return gym.make("MagNav-v0", overrides={"scenario.horizon": 0.2})
+
+    with set_gym_backend("gymnasium"):
+        venv = gym.vector.SyncVectorEnv([make] * 2, autoreset_mode=AutoresetMode.SAME_STEP)
+        td = GymWrapper(venv).rollout(15, break_when_any_done=False)
+    assert td.batch_size == (2, 15) and td["next", "done"].sum() >= 4
+    assert td["next", "cost"].shape == (2, 15) and td["next", "state"].shape[-1] == venv.envs[0].unwrapped.core.state.shape[1]
+
+
+@pytest.mark.slow
+def test_torchrl_gym_env_with_num_envs_rolls_past_the_first_autoreset():
+    """The issue's reproduction (spawned workers), on a 1 s horizon so that 70 steps cross two autoresets."""
+    pytest.importorskip("torchrl")
+    from torchrl.envs import GymEnv
+
+    env = GymEnv("MagNav-v0", num_envs=4, overrides={"scenario.horizon": 1.0})
+    try:
+        td = env.rollout(70, break_when_any_done=False)
+    finally:
+        env.close()
+    assert td.batch_size == (4, 70) and td["next", "done"].sum() == 4 * 2
 
 
 def test_registered_tasks_have_horizon_consistent_limits_and_metrics_at_their_end():

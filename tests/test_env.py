@@ -152,17 +152,18 @@ def test_step_before_reset_raises():
 
 def test_fixed_perturbation_replays_trial():
     env = MagNavEnv()
-    _, info = env.reset(seed=42)
-    pert = info["perturbation"]
+    env.reset(seed=42)
+    pert = env.perturbation  # an attribute: the reset info holds only keys the step info has
     drawn = env.unwrapped.config.randomization.perturbations
     assert len(drawn) == 4 and set(pert) == {d.param for d in drawn}  # Table 1's four perturbed parameters
-    _, other = MagNavEnv().reset(seed=43)
-    assert all(pert[k] != other["perturbation"][k] for k in pert)  # drawn per episode seed, not fixed
+    other_env = MagNavEnv()
+    other_env.reset(seed=43)
+    assert all(pert[k] != other_env.perturbation[k] for k in pert)  # drawn per episode seed, not fixed
     traj1 = [env.step(np.array([0.2, 0.1]))[0] for _ in range(20)]
     env2 = MagNavEnv(overrides={"randomization.enabled": False})
-    _, info2 = env2.reset(seed=42, options={"perturbation": pert})
+    env2.reset(seed=42, options={"perturbation": pert})
     traj2 = [env2.step(np.array([0.2, 0.1]))[0] for _ in range(20)]
-    assert info2["perturbation"] == pert
+    assert env2.perturbation == pert
     assert all(np.array_equal(a, b) for a, b in zip(traj1, traj2))
 
 
@@ -211,8 +212,10 @@ def test_scenario_presets_and_random_reference():
         env = MagNavEnv(scenario=name)
         obs, info = env.reset(seed=0)
         assert np.isfinite(obs).all()
-    r1 = MagNavEnv(scenario="random").reset(seed=1)[1]["reference"]
-    r2 = MagNavEnv(scenario="random").reset(seed=2)[1]["reference"]
+    e1, e2 = MagNavEnv(scenario="random"), MagNavEnv(scenario="random")
+    e1.reset(seed=1)
+    e2.reset(seed=2)
+    r1, r2 = e1.reference, e2.reference
     assert not np.array_equal(r1, r2)
 
 

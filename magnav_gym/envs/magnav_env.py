@@ -137,8 +137,12 @@ class MagNavEnv(gym.Env):
     ``regime`` (0 rest, 1 slide, 2 roll, 3 roll with slip), ``x_ref``, ``state`` (true state, layout
     ``physics.plant.STATE_FIELDS``), ``step_log`` (the step's row of ``DIAG_FIELDS``, input of
     ``metrics.compute``), ``lost``, ``nonfinite``; at the end of an episode ``metrics`` (``metrics.KEYS``).
-    Values are NumPy scalars. ``reset`` returns ``perturbation`` (the sampled parameter values),
-    ``reference`` (the reference row, ``physics.reference``) and ``state``.
+    Values are NumPy scalars. ``reset`` returns ``state``: every key of the reset info is in every step
+    info too (torchrl's ``GymEnv(..., num_envs=n)`` and Gymnasium's vector envs merge reset infos into step
+    infos at autoresets and need that). The episode's sampled parameter values and reference row
+    (``physics.reference``) are attributes: ``env.unwrapped.perturbation`` (a dict) and
+    ``env.unwrapped.reference``, as ``get_attr("perturbation")`` / ``get_attr("reference")`` in the vector
+    envs (0.1.0 and the first 0.2.0 builds had them in the reset info).
 
     ## Registered tasks
 
@@ -177,7 +181,8 @@ class MagNavEnv(gym.Env):
       ``sensor.processing_delay`` and ``drive.setpoint_bandwidth`` (off by default), with four more entries
       at the end of ``info["state"]`` (``physics.plant.STATE_FIELDS``: the command in force and the
       filtered setpoints); the residual action space (``action.residual``) and the tracking term's power
-      (``reward.tracking_power``), both off by default.
+      (``reward.tracking_power``), both off by default; the reset info holds only keys of the step info
+      (``perturbation`` and ``reference`` moved to attributes), so that torchrl's batched ``GymEnv`` runs.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
@@ -206,6 +211,16 @@ class MagNavEnv(gym.Env):
         return COST_BUDGETS.get(getattr(self.spec, "id", None)) if self.spec is not None else None
 
     @property
+    def perturbation(self) -> dict:
+        """The parameter values sampled (or passed in ``options``) at the last reset."""
+        return dict(self.core.perturbation[0])
+
+    @property
+    def reference(self):
+        """The reference row of the current episode (``physics.plant.REFERENCE_FIELDS``)."""
+        return self.core.reference[0].copy()
+
+    @property
     def clocks(self) -> dict[str, float]:
         """Control period, camera period, physics substep (s) and substeps per step."""
         return {"control_period": self.core.period, "camera_period": self.core.period,
@@ -228,7 +243,7 @@ class MagNavEnv(gym.Env):
                 self._limit = min(self._limit, registered.max_episode_steps)
         obs, info = self.core.reset_env(0, seed, options)
         self._needs_reset = False
-        return obs, info
+        return obs, {"state": info["state"]}  # only keys the step info has too (see Info)
 
     def step(self, action):
         if self._needs_reset:
