@@ -97,8 +97,23 @@ def restore_vecnormalize(venv, path: str | Path, training: bool = True):
 
     from stable_baselines3.common.vec_env import VecNormalize
 
-    load_normalization(path, int(np.prod(venv.observation_space.shape)))  # validates
-    d = json.loads(Path(path).read_text())
+    load_normalization(path, int(np.prod(venv.observation_space.shape)))  # validates the observation part
+    d = json.loads(Path(path).read_text(encoding="utf-8"))
+    try:  # what only training reads: the reward normalisation's running statistics
+        num = {k: float(d[k]) for k in ("clip_reward", "gamma", "ret_count", "ret_mean", "ret_var", "count")}
+        flags = {k: d[k] for k in ("norm_obs", "norm_reward")}
+    except (KeyError, TypeError, ValueError) as exc:
+        raise UserInputError(f"{path}: not a valid normalisation file for training on ({exc!r} missing or not a "
+                             "number); restore the vecnormalize.json of the checkpoint, or train without --resume") \
+            from None
+    bad = [f"{k} = {v!r}" for k, v in num.items() if not np.isfinite(v)] + \
+        [f"{k} = {num[k]!r} (needs > 0)" for k in ("clip_reward", "ret_count", "count") if not num[k] > 0] + \
+        [f"ret_var = {num['ret_var']!r} (needs >= 0)"] * (num["ret_var"] < 0) + \
+        [f"gamma = {num['gamma']!r} (needs 0 < gamma <= 1)"] * (not 0 < num["gamma"] <= 1) + \
+        [f"{k} = {v!r} (needs true or false)" for k, v in flags.items() if not isinstance(v, bool)]
+    if bad:
+        raise UserInputError(f"{path}: invalid normalisation statistics for training on: {'; '.join(bad)}; restore "
+                             "the vecnormalize.json of the checkpoint, or train without --resume")
     vn = VecNormalize(venv, training=training, norm_obs=d["norm_obs"], norm_reward=d["norm_reward"] and training,
                       clip_obs=d["clip_obs"], clip_reward=d["clip_reward"], gamma=d["gamma"], epsilon=d["epsilon"])
     vn.obs_rms.mean, vn.obs_rms.var, vn.obs_rms.count = (np.asarray(d["mean"]), np.asarray(d["var"]), d["count"])
@@ -122,13 +137,23 @@ def load_normalization(path: str | Path, n_obs: int | None = None) -> tuple[_Sta
     p = Path(path)
     fix = "restore the vecnormalize.json that `magnav train` wrote with this model (or train it again)"
     try:
-        d = json.loads(p.read_text())
+        d = json.loads(p.read_text(encoding="utf-8"))
+        if not isinstance(d, dict):
+            raise UserInputError(f"a JSON {type(d).__name__}, not an object")
         if d.get("format") != "magnav-vecnormalize-1":
             raise UserInputError(f"unknown format {d.get('format')!r}")
         clip, eps = float(d["clip_obs"]), float(d["epsilon"])
         stats = _Stats(d["mean"], d["var"]) if d["norm_obs"] else None
-    except (OSError, ValueError, KeyError, TypeError) as exc:
+    except (OSError, ValueError, KeyError, TypeError, RecursionError) as exc:
         raise UserInputError(f"{p}: not a valid normalisation file ({exc}); {fix}") from None
+    check_statistics(p, stats, clip, eps, n_obs, fix)
+    return stats, clip, eps
+
+
+def check_statistics(p: Path, stats, clip, eps, n_obs: int | None, fix: str) -> None:
+    """Observation statistics fit to use: finite means, finite non-negative variances of one 1-D shape
+    (``n_obs`` entries when given), clip_obs and epsilon finite and positive (a negative variance made the
+    policy's first step fail inside torch; a wrong shape feeds it observations it never saw)."""
     problem = None
     if not (np.isfinite(clip) and clip > 0):
         problem = f"clip_obs is {clip!r} (needs a finite value > 0)"
@@ -145,7 +170,6 @@ def load_normalization(path: str | Path, n_obs: int | None = None) -> tuple[_Sta
             problem = f"statistics of {stats.mean.shape[0]} observations, but the model takes {n_obs}"
     if problem:
         raise UserInputError(f"{p}: invalid normalisation statistics: {problem}; {fix}")
-    return stats, clip, eps
 
 
 def vecnormalize_path(model_path: Path, suffix: str = ".json") -> Path | None:
@@ -185,9 +209,16 @@ def _own_policy_class(record: dict):
     return found[0] if len(found) == 1 else None
 
 
-MAX_DATA_BYTES = 16 * 2**20  # a model zip's JSON ("data"); the project's are ~20 kB
-MAX_WEIGHTS_BYTES = 2**30  # its policy.pth (the shipped ones are < 1 MB)
-MAX_LAYERS, MAX_WIDTH, MAX_HEADS = 64, 2**16, 4096  # bounds on what a policy_kwargs may ask to build
+# What a policy file may ask this process to allocate. A model zip's JSON ("data"; the project's are ~20 kB)
+# and its policy.pth (the shipped ones are < 1 MB) are bounded before they are inflated. The network its
+# policy_kwargs describe is bounded by the file's own weights: at least as many numbers in policy.pth as the
+# network's weight matrices hold (``check_architecture``), each a float tensor, so building it costs at most
+# about what reading the weights did (<= 1 GiB of float32); widths <= 2^16 and <= 64 layers bound the biases
+# and one forward pass's activations (<= 64 x 2^16 floats = 16 MiB per observation). The reason: a few bytes of
+# JSON ("net_arch": [2**40]) asked torch for 16 TB.
+MAX_DATA_BYTES = 16 * 2**20
+MAX_WEIGHTS_BYTES = 2**30
+MAX_LAYERS, MAX_WIDTH, MAX_HEADS = 64, 2**16, 4096
 
 
 def _layer_lists(net_arch) -> dict[str, list]:
@@ -250,7 +281,9 @@ class WeightsPolicy:
                                              f"(at most {most} for a policy of this project); not loaded")
                 data = json.loads(zf.read("data"))
                 weights = zf.read("policy.pth")
-        except (OSError, KeyError, ValueError, zipfile.BadZipFile) as exc:
+            if not isinstance(data, dict):
+                raise ValueError(f"its data is a JSON {type(data).__name__}, not an object")
+        except (OSError, KeyError, ValueError, RecursionError, zipfile.BadZipFile) as exc:
             if isinstance(exc, UserInputError):
                 raise
             raise UserInputError(f"{path}: not a readable Stable-Baselines3 model ({exc})") from None
@@ -274,15 +307,38 @@ class WeightsPolicy:
                 any(isinstance(v, dict) and ":serialized:" in v for v in kwargs.values()):
             raise UnsafeFileError(f"{path}: policy_kwargs are pickled (custom classes); load it with "
                                   "allow_pickle=True (--allow-pickle) if you trust the file")
-        want = tuple(int(v) for v in (data.get("observation_space") or {}).get("_shape", ()))
+        try:
+            want = tuple(int(v) for v in (data.get("observation_space") or {}).get("_shape", ()))
+        except (TypeError, ValueError, AttributeError):
+            raise UserInputError(f"{path}: its observation_space record is not a shape; the file is damaged or was "
+                                 "edited") from None
         if want != tuple(observation_space.shape):
             raise UserInputError(f"{path}: the policy takes observations of shape {want}, the env gives "
                              f"{tuple(observation_space.shape)}: evaluate it in the env it was trained in")
         if self.algo == "ppo" and "use_sde" not in kwargs:  # PPO passes gSDE as its own argument, SAC in the kwargs
             kwargs = {**kwargs, "use_sde": bool(data.get("use_sde", False))}
-        state = torch.load(io.BytesIO(weights), map_location="cpu", weights_only=True)  # no pickled object
+        import pickle
+
+        try:
+            state = torch.load(io.BytesIO(weights), map_location="cpu", weights_only=True)  # no pickled object
+        except pickle.UnpicklingError as exc:
+            if "global" in str(exc).lower():  # torch names the class it refused to construct
+                raise UnsafeFileError(f"{path}: its policy.pth holds Python objects, not only tensors (refused by "
+                                      "torch.load(weights_only=True)); load it with allow_pickle=True (--allow-pickle) "
+                                      "if you trust the file") from None
+            raise UserInputError(f"{path}: its policy.pth is not readable weights (not a torch file); the file is "
+                                 "damaged") from None
+        except (RuntimeError, EOFError, ValueError) as exc:
+            raise UserInputError(f"{path}: its policy.pth is not readable weights ({str(exc).splitlines()[0][:120]}); "
+                                 "the file is damaged") from None
         if not isinstance(state, dict) or not all(isinstance(v, torch.Tensor) for v in state.values()):
             raise UserInputError(f"{path}: its policy.pth is not a state dict of tensors; the file is damaged")
+        for name, v in state.items():  # a NaN or inf weight (e.g. log_std) fails inside torch at the first step
+            what = "not a float tensor" if not v.is_floating_point() else None
+            if what is None and not bool(torch.isfinite(v).all()):
+                what = "not finite"
+            if what:
+                raise UserInputError(f"{path}: its weight {name!r} is {what}; the file is damaged or was edited")
         check_architecture(path, self.algo, kwargs, int(np.prod(observation_space.shape)),
                            int(np.prod(action_space.shape)), sum(int(v.numel()) for v in state.values()))
         try:
@@ -326,12 +382,13 @@ def load_agent(path: str | Path, config=None, *, allow_pickle: bool = False) -> 
         config = trained
     else:
         check_interface(path, trained, config)
-    if allow_pickle:
-        return _load_pickled(path)
     from magnav_gym.envs.spaces import ObservationLayout, action_space
 
-    return _with_statistics(WeightsPolicy(path, ObservationLayout(config.observation).space(), action_space()),
-                            path, allow_pickle=False)
+    obs_space = ObservationLayout(config.observation).space()
+    stats = _statistics(path, int(np.prod(obs_space.shape)), allow_pickle)  # checked before anything is built
+    if allow_pickle:
+        return _load_pickled(path)
+    return NormalizedPolicy(WeightsPolicy(path, obs_space, action_space()), *stats)
 
 
 TRAINING_RECORDS = ("env.yaml", "run.yaml")  # beside model.zip: the env it was trained in (ship / magnav train)
@@ -396,10 +453,15 @@ def trained_normalized(path: Path) -> bool | None:
 
 def _with_statistics(model, path: Path, allow_pickle: bool) -> NormalizedPolicy:
     """The model with the observation statistics saved beside it: JSON, or (only with allow_pickle) a pickle."""
+    return NormalizedPolicy(model, *_statistics(path, int(np.prod(model.observation_space.shape)), allow_pickle))
+
+
+def _statistics(path: Path, n_obs: int, allow_pickle: bool) -> tuple:
+    """(obs statistics or None, clip_obs, epsilon) saved beside the model ``path``, checked for ``n_obs``
+    observations: ``vecnormalize.json``, or (only with allow_pickle) a ``vecnormalize.pkl``."""
     norm = vecnormalize_path(path, ".json")
     if norm is not None:
-        stats, clip, eps = load_normalization(norm, int(np.prod(model.observation_space.shape)))
-        return NormalizedPolicy(model, stats, clip, eps)
+        return load_normalization(norm, n_obs)
     pkl = vecnormalize_path(path, ".pkl")
     if pkl is None:
         if trained_normalized(path):
@@ -407,7 +469,7 @@ def _with_statistics(model, path: Path, allow_pickle: bool) -> NormalizedPolicy:
                 f"{path.parent / VECNORM_FILE} not found: {path.name} was trained under observation normalisation "
                 "(its training record says so), and without its statistics it would act on observations it never "
                 f"saw; copy back the {VECNORM_FILE} that `magnav train` wrote beside it")
-        return NormalizedPolicy(model)
+        return None, 10.0, 1e-8
     if not allow_pickle:
         raise UnsafeFileError(f"{pkl} holds the observation statistics as a pickle, which can run code when "
                               f"loaded; if you trust it, convert it once with `python -m magnav_agents.factory {pkl}` "
@@ -416,7 +478,13 @@ def _with_statistics(model, path: Path, allow_pickle: bool) -> NormalizedPolicy:
 
     with open(pkl, "rb") as fh:
         vn = pickle.load(fh)  # noqa: S301 - the caller opted in (allow_pickle)
-    return NormalizedPolicy(model, vn.obs_rms if vn.norm_obs else None, vn.clip_obs, vn.epsilon)
+    try:
+        stats = _Stats(vn.obs_rms.mean, vn.obs_rms.var) if vn.norm_obs else None
+        clip, eps = float(vn.clip_obs), float(vn.epsilon)
+    except (AttributeError, TypeError, ValueError) as exc:
+        raise UserInputError(f"{pkl}: not a VecNormalize ({exc})") from None
+    check_statistics(pkl, stats, clip, eps, n_obs, "restore the statistics saved with this model")
+    return stats, clip, eps
 
 
 def _load_pickled(path: Path) -> NormalizedPolicy:

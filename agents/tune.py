@@ -21,7 +21,7 @@ from pathlib import Path
 
 import yaml
 
-from magnav_gym.config import ConfigError, _Loader, resolve_config_path
+from magnav_gym.config import ConfigError, read_yaml, resolve_config_path
 from magnav_gym.fileio import atomic_write_text, output_dir
 from magnav_gym.params import UserInputError
 from magnav_gym.registration import ENV_ID
@@ -34,28 +34,59 @@ def load_space(path: str | Path) -> tuple[dict, dict]:
     p = resolve_config_path(path)
     if not p.is_file():
         raise FileNotFoundError(f"tune config {str(p)!r} not found")
-    with open(p, encoding="utf-8") as fh:
-        raw = yaml.load(fh, Loader=_Loader) or {}  # noqa: S506 - SafeLoader subclass
-    if set(raw) - {"base", "space"} or "space" not in raw:
-        raise ConfigError(f"{p}: keys are 'base' (an rl_zoo3-format file) and 'space', got {sorted(raw)}")
+    raw = read_yaml(p) or {}
+    if not isinstance(raw, dict) or set(raw) - {"base", "space"} or "space" not in raw:
+        raise ConfigError(f"{p}: keys are 'base' (an rl_zoo3-format file) and 'space', got "
+                          f"{sorted(map(str, raw)) if isinstance(raw, dict) else raw!r}")
     base_path = resolve_config_path(raw.get("base") or "configs/agents/ppo.yaml")
-    with open(base_path, encoding="utf-8") as fh:
-        base = yaml.load(fh, Loader=_Loader) or {}  # noqa: S506 - SafeLoader subclass
+    if not base_path.is_file():
+        raise FileNotFoundError(f"{p}: base {str(base_path)!r} not found; give an rl_zoo3-format file (e.g. "
+                                "configs/agents/ppo.yaml)")
+    base = read_yaml(base_path) or {}
+    if not isinstance(base, dict) or not isinstance(base.get(ENV_ID), dict):
+        raise ConfigError(f"{base_path}: no {ENV_ID!r} mapping of hyperparameters (rl_zoo3 format), the base of {p}")
     space = raw["space"]
     if not isinstance(space, dict) or not space:
         raise ConfigError(f"{p}: space must be a mapping of hyperparameter -> distribution")
     for name, d in space.items():
         if not isinstance(d, dict) or d.get("type") not in TYPES:
             raise ConfigError(f"{p}: space.{name}: a mapping with type one of {TYPES}, got {d!r}")
+        keys = {"type", "values"} if d["type"] == "choice" else {"type", "low", "high"}
+        if set(d) != keys:
+            raise ConfigError(f"{p}: space.{name}: a {d['type']} distribution has the keys {sorted(keys)}, got "
+                              f"{sorted(map(str, d))}")
         if d["type"] == "choice":
             if not isinstance(d.get("values"), list) or not d["values"]:
                 raise ConfigError(f"{p}: space.{name}: choice needs a non-empty list 'values'")
         else:
             lo, hi = d.get("low"), d.get("high")
             if not (isinstance(lo, (int, float)) and isinstance(hi, (int, float)) and lo < hi) or \
-                    (d["type"] == "loguniform" and lo <= 0):
-                raise ConfigError(f"{p}: space.{name}: needs numbers low < high (> 0 for loguniform)")
+                    (d["type"] == "loguniform" and lo <= 0) or not (math.isfinite(lo) and math.isfinite(hi)):
+                raise ConfigError(f"{p}: space.{name}: needs finite numbers low < high (> 0 for loguniform)")
     return base, space
+
+
+def check_space(algo: str, base: dict, space: dict, path) -> None:
+    """Every searched name is a hyperparameter of ``algo`` and the base is a valid recipe for it, checked
+    with ``train.load_hyperparams`` before Ray starts (a mistyped name failed every trial inside Ray, and the
+    search then ended in ``KeyError: 'score'``)."""
+    import difflib
+
+    from .train import load_hyperparams
+
+    load_hyperparams(algo, base)  # the base file's own keys
+    probe = {k: (d["values"][0] if d["type"] == "choice" else d["low"]) for k, d in space.items()}
+    for name in space:
+        try:
+            load_hyperparams(algo, {ENV_ID: {**base[ENV_ID], name: probe[name]}})
+        except ConfigError as exc:
+            if "unknown hyperparameter" not in str(exc):
+                raise ConfigError(f"{path}: space.{name}: {exc}") from None
+            valid = str(exc).split("valid: ", 1)[-1].split(", ")
+            near = difflib.get_close_matches(str(name), valid, n=1)
+            raise ConfigError(f"{path}: space.{name}: not a {algo.upper()} hyperparameter"
+                              + (f"; did you mean {near[0]!r}?" if near else "") + f" (valid: {', '.join(valid)})") \
+                from None
 
 
 def _tune_space(space: dict) -> dict:
@@ -128,7 +159,9 @@ def tune_hyperparameters(algo: str, *, space: str | Path | None = None, trials: 
     if not 1 <= trials <= 10_000 or not 100 <= eval_every <= timesteps <= 10**10:
         raise UserInputError(f"--trials {trials} (1..10000), --eval-every {eval_every} and --timesteps {timesteps}: "
                              "need 100 <= eval-every <= timesteps")
-    base, sp = load_space(space or f"configs/tune/{algo}.yaml")
+    space_path = space or f"configs/tune/{algo}.yaml"
+    base, sp = load_space(space_path)
+    check_space(algo, base, sp, space_path)
     _check_first_update(algo, base, sp, eval_every, n_envs)
     try:
         import ray
@@ -156,6 +189,11 @@ def tune_hyperparameters(algo: str, *, space: str | Path | None = None, trials: 
                                         grace_period=max(1, grace), reduction_factor=2)),
             run_config=tune.RunConfig(name="tune", storage_path=str(outdir / "ray"), verbose=0 if quiet else 1))
         results = tuner.fit()
+        scored = [r for r in results if "score" in (r.metrics or {})]
+        if not scored:  # every trial failed before its first evaluation: say why, not KeyError 'score'
+            errors = [str(r.error).strip().splitlines()[-1] for r in results if r.error]
+            raise RuntimeError(f"magnav tune: none of the {len(results)} trials reported a score"
+                               + (f"; the first error: {errors[0]}" if errors else "") + f" (Ray's logs: {outdir}/ray)")
         best = results.get_best_result(metric="score", mode="max")
     finally:
         backend.shutdown()

@@ -106,16 +106,71 @@ def resolve_config_path(path: str | os.PathLike) -> Path:
     return shipped if shipped is not None and shipped.is_file() else p
 
 
+# What a YAML file may ask this process to hold: its size (the shipped configs are < 60 kB) and its values once
+# its aliases are expanded (ten nested aliases of ten make 10^10 values from a few hundred bytes, and every
+# consumer of a config walks the expanded tree).
+MAX_YAML_BYTES = 4 * 2**20
+MAX_YAML_VALUES = 10**6
+
+
+def read_yaml(path: str | os.PathLike, loader=None):
+    """The data of a YAML file (any top level), read with the config loader (or ``loader``, another
+    SafeLoader subclass) and checked: UTF-8 text, at most
+    ``MAX_YAML_BYTES``, not nested too deep, no recursive alias, at most ``MAX_YAML_VALUES`` values once its
+    aliases are expanded. Anything else is a ``ConfigError`` naming the file."""
+    p = Path(path)
+    size = p.stat().st_size
+    if size > MAX_YAML_BYTES:
+        raise ConfigError(f"{p}: {size} bytes, more than the {MAX_YAML_BYTES} a YAML file of this project may have; "
+                          "pass the config file itself")
+    raw = p.read_bytes()
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        what = "a UTF-16 file" if raw[:2] in (b"\xff\xfe", b"\xfe\xff") else f"byte {exc.start}"
+        raise ConfigError(f"{p}: not UTF-8 text ({what}); a config is a YAML text file: save it as UTF-8") from None
+    try:
+        data = yaml.load(text, Loader=loader or _Loader)  # noqa: S506 - SafeLoader subclasses
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{p}: not valid YAML: {exc}") from None
+    except RecursionError:
+        raise ConfigError(f"{p}: nested too deeply to be a config; pass the config file itself") from None
+    _check_expansion(p, data)
+    return data
+
+
+def _check_expansion(p: Path, data) -> None:
+    # values counted as the tree a consumer walks (an alias counts as a copy); iterative, memoised by identity
+    size: dict[int, int] = {}
+    stack, open_ = [(data, False)], set()
+    while stack:
+        node, done = stack.pop()
+        if not isinstance(node, (list, dict)):
+            continue
+        key = id(node)
+        children = list(node.keys()) + list(node.values()) if isinstance(node, dict) else node
+        if done:
+            open_.discard(key)
+            size[key] = 1 + sum(size.get(id(c), 1) for c in children)
+            if size[key] > MAX_YAML_VALUES:
+                raise ConfigError(f"{p}: its aliases expand to more than {MAX_YAML_VALUES} values; write the values "
+                                  "out (a config of this project holds a few hundred)")
+            continue
+        if key in size:
+            continue
+        if key in open_:
+            raise ConfigError(f"{p}: a recursive alias (a value that contains itself); write the values out")
+        open_.add(key)
+        stack.append((node, True))
+        stack.extend((c, False) for c in children if isinstance(c, (list, dict)) and id(c) not in size)
+
+
 def load_yaml(path: str | os.PathLike) -> dict:
     p = resolve_config_path(path)
     if not p.is_file():
         raise ConfigError(f"config file {str(p)!r} not found (cwd {os.getcwd()}; shipped configs in "
                           f"{config_root()}); pass an existing .yaml path")
-    with open(p, encoding="utf-8") as fh:
-        try:
-            data = yaml.load(fh, Loader=_Loader)  # noqa: S506 - SafeLoader subclass
-        except yaml.YAMLError as exc:
-            raise ConfigError(f"{p}: not valid YAML: {exc}") from None
+    data = read_yaml(p)
     if data is None:
         return {}
     if not isinstance(data, Mapping):

@@ -237,3 +237,94 @@ def test_the_physical_bounds_admit_both_profiles_and_every_shipped_config():
             make_config(f)
             built += 1
     assert built >= 10
+
+
+@pytest.mark.parametrize("text, match", [
+    ("tasks: 5\n", "tasks = 5: a mapping of task name"),  # was AttributeError: 'int' object has no attribute 'items'
+    ("tasks: [a, b]\n", "tasks = ['a', 'b']: a mapping of task name"),
+    ("tasks:\n  a: 5\n", "tasks.a: expected a mapping"),
+    ("tasks:\n  1: {config: tasks/bench.yaml}\n", "task name 1: a non-empty string"),
+])
+def test_a_benchmark_suite_of_the_wrong_shape_is_refused(text, match, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "suite.yaml").write_text(text)
+    _one_line(capsys, ["benchmark", "--suite", "suite.yaml", "--trials", "2", "--no-sweep", "--out", "b"], match)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["suite.yaml"]
+
+
+@pytest.mark.parametrize("name, text, match", [
+    ("binary.yaml", bytes(range(256)), "not UTF-8 text (byte 128)"),  # was UnicodeDecodeError
+    ("utf16.yaml", "scenario:\n  horizon: 3.0\n".encode("utf-16"), "not UTF-8 text (a UTF-16 file)"),
+    ("laughs.yaml", ("a0: &a0 [1, 1, 1, 1, 1, 1, 1, 1, 1, 1]\n" + "".join(
+        f"a{i}: &a{i} [{', '.join([f'*a{i - 1}'] * 10)}]\n" for i in range(1, 9))
+        + "scenario:\n  families: *a8\n").encode(), "aliases expand to more than 1000000 values"),
+    ("recursive.yaml", b"scenario: &s\n  families: [*s]\n", "a recursive alias"),
+    ("deep.yaml", b"scenario: " + b"[" * 600 + b"]" * 600 + b"\n", "nested too deeply"),
+])
+def test_a_config_file_that_is_not_a_small_utf8_yaml_text_is_refused(name, text, match, tmp_path, capsys,
+                                                                     monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / name).write_bytes(text)
+    _one_line(capsys, ["run", "--config", name, "--seconds", "1", "--out", "r"], match)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [name]
+
+
+def test_a_config_file_larger_than_its_bound_is_refused(tmp_path, monkeypatch):
+    import magnav_gym.config as CF
+
+    monkeypatch.setattr(CF, "MAX_YAML_BYTES", 100)
+    (tmp_path / "big.yaml").write_text("scenario:\n  horizon: 3.0\n" + "# padding\n" * 20)
+    with pytest.raises(ConfigError, match="bytes, more than the 100 a YAML file"):
+        make_config(tmp_path / "big.yaml")
+
+
+def _pickled_recipe(tmp_path, kind: str):
+    """A copy of a shipped PPO seed whose zip names a class from a foreign module (SB3 would unpickle it), or
+    whose statistics are a vecnormalize.pkl."""
+    import json
+    import shutil
+    import zipfile
+    from pathlib import Path
+
+    pytest.importorskip("stable_baselines3")
+    import magnav_agents
+
+    src = Path(magnav_agents.__file__).resolve().parent / "policies" / "ppo" / "seeds" / "seed0"
+    dst = tmp_path / "pk" / "seed0"
+    dst.mkdir(parents=True)
+    for f in src.iterdir():
+        shutil.copy(f, dst / f.name)
+    if kind == "class":
+        with zipfile.ZipFile(src / "model.zip") as zin:
+            data = json.loads(zin.read("data"))
+            data["policy_class"] = {":type:": "<class 'abc.ABCMeta'>", ":serialized:": "gAWV", "__module__": "x.y"}
+            items = [(i, json.dumps(data).encode() if i.filename == "data" else zin.read(i.filename))
+                     for i in zin.infolist()]
+        with zipfile.ZipFile(dst / "model.zip", "w") as zout:
+            for item, blob in items:
+                zout.writestr(item, blob)
+    else:
+        (dst / "vecnormalize.json").rename(dst / "vecnormalize.pkl")
+    return dst
+
+
+@pytest.mark.parametrize("kind, match", [
+    ("class", "a benchmark loads weights and JSON statistics only (it has no pickle option)"),
+    ("statistics", "convert it once with `python -m magnav_agents.factory"),
+])
+def test_benchmark_checks_every_model_before_any_cell_runs(kind, match, tmp_path, capsys, monkeypatch):
+    """Issue 25 §3 item 6: a pickled model was refused only after the scripted cells had run, with advice to
+    pass a flag benchmark does not have."""
+    import magnav_gym.experiments.units as U
+
+    def no_work(unit):
+        raise AssertionError("a benchmark cell ran before every model was checked")
+
+    monkeypatch.setattr(U, "rollout_unit", no_work)
+    monkeypatch.chdir(tmp_path)
+    run = _pickled_recipe(tmp_path, kind)
+    line = _one_line(capsys, ["benchmark", "--learned", f"pk={run.parent}/seed*", "--tasks", "bench", "--trials",
+                              "2", "--no-sweep", "--out", "b"], match)
+    assert "--learned pk:" in line and "or pass --allow-pickle" not in line
+    assert "`magnav evaluate --allow-pickle`" not in line  # the advice names the command that has the flag, once
+    assert not (tmp_path / "b").exists()

@@ -371,3 +371,141 @@ def test_tune_refuses_a_non_empty_folder_without_advising_a_flag_it_lacks(tmp_pa
         tune_hyperparameters("ppo", trials=1, timesteps=20_000, eval_every=10_000, out=str(out), quiet=True)
     assert "--overwrite" not in str(err.value) and "--resume" not in str(err.value)
     assert [p.name for p in out.iterdir()] == ["x"]
+
+
+# ------------------------------------------------------------------ issue 25 §5: policy files and tune configs
+def _evaluate_one_line(capsys, run: Path, tmp_path: Path, match: str, extra=()) -> str:
+    from magnav_gym.cli import main
+
+    rc = main(["evaluate", "--policy", str(run / "model.zip"), "--episodes", "1", "--out", str(tmp_path / "ev"),
+               *extra])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and err[0].startswith("magnav: error:"), err
+    assert match in err[0], err[0]
+    assert not (tmp_path / "ev").exists()
+    return err[0]
+
+
+def test_magnav_evaluate_refuses_negative_variances_in_one_line(tmp_path, capsys):
+    """Was a torch Normal ValueError at the first step."""
+    run = _policy_copy(tmp_path / "p")
+    _rewrite_json(run / "vecnormalize.json", var=[-1.0] * 16)
+    _evaluate_one_line(capsys, run, tmp_path, "invalid normalisation statistics: var has negative entries")
+
+
+def test_pickled_statistics_are_checked_like_json_ones(tmp_path, capsys):
+    """--allow-pickle statistics went unchecked: a negative variance reached the policy."""
+    import pickle
+    import types
+
+    import numpy as np
+
+    run = _policy_copy(tmp_path / "p", drop=("vecnormalize.json",))
+    vn = types.SimpleNamespace(norm_obs=True, clip_obs=10.0, epsilon=1e-8,
+                               obs_rms=types.SimpleNamespace(mean=np.zeros(16), var=-np.ones(16)))
+    (run / "vecnormalize.pkl").write_bytes(pickle.dumps(vn))
+    _evaluate_one_line(capsys, run, tmp_path, "vecnormalize.pkl: invalid normalisation statistics: var has negative",
+                       extra=("--allow-pickle",))
+    from magnav_agents.factory import _statistics
+
+    vn.obs_rms.var = np.ones(16)
+    (run / "vecnormalize.pkl").write_bytes(pickle.dumps(vn))
+    stats, clip, eps = _statistics(run / "model.zip", 16, allow_pickle=True)  # valid pickled statistics still load
+    assert stats.var.tolist() == [1.0] * 16 and (clip, eps) == (10.0, 1e-8)
+
+
+@pytest.mark.parametrize("net_arch, match", [
+    ([-5, 16], "net_arch width = -5"),  # was RuntimeError from torch
+    ([2**40], "net_arch width = 1099511627776 (needs an integer in 1..65536)"),  # asked torch for 16 TB
+])
+def test_magnav_evaluate_refuses_an_absurd_network_in_one_line(net_arch, match, tmp_path, capsys):
+    run = _policy_copy(tmp_path / "p")
+    with zipfile.ZipFile(SHIPPED / "model.zip") as zf:
+        kwargs = json.loads(zf.read("data"))["policy_kwargs"]
+    _rewrite_zip_data(SHIPPED / "model.zip", run / "model.zip", policy_kwargs={**kwargs, "net_arch": net_arch})
+    _evaluate_one_line(capsys, run, tmp_path, match)
+
+
+def _rewrite_zip_member(src: Path, dst: Path, name: str, blob: bytes) -> None:
+    with zipfile.ZipFile(src) as zin:
+        items = [(i, blob if i.filename == name else zin.read(i.filename)) for i in zin.infolist()]
+    with zipfile.ZipFile(dst, "w") as zout:
+        for item, b in items:
+            zout.writestr(item, b)
+
+
+def test_weights_that_are_not_finite_float_tensors_are_refused(tmp_path):
+    import io
+
+    import torch
+
+    run = _policy_copy(tmp_path / "p")
+    with zipfile.ZipFile(SHIPPED / "model.zip") as zf:
+        state = torch.load(io.BytesIO(zf.read("policy.pth")), weights_only=True)
+    name = next(k for k in state if k.endswith("log_std")) if any(k.endswith("log_std") for k in state) else \
+        next(iter(state))
+    for bad, match in ((float("nan"), "is not finite"), (None, "is not a float tensor")):
+        st = dict(state)
+        st[name] = torch.full_like(st[name], bad) if bad is not None else st[name].to(torch.int64)
+        buf = io.BytesIO()
+        torch.save(st, buf)
+        _rewrite_zip_member(SHIPPED / "model.zip", run / "model.zip", "policy.pth", buf.getvalue())
+        with pytest.raises(UserInputError, match=f"its weight '{name}' {match}"):
+            load_agent(run / "model.zip")
+    _rewrite_zip_member(SHIPPED / "model.zip", run / "model.zip", "policy.pth", b"not a torch file" * 8)
+    with pytest.raises(UserInputError, match="its policy.pth is not readable weights"):
+        load_agent(run / "model.zip")
+    _rewrite_zip_member(SHIPPED / "model.zip", run / "model.zip", "data", b"[1, 2]")
+    with pytest.raises(UserInputError, match="not a readable Stable-Baselines3 model .*JSON list"):
+        load_agent(run / "model.zip")
+
+
+@pytest.mark.parametrize("change, match", [
+    ({"ret_var": -1.0}, r"ret_var = -1.0 \(needs >= 0\)"),
+    ({"gamma": 2.0}, r"gamma = 2.0 \(needs 0 < gamma <= 1\)"),
+    ({"count": 0.0}, r"count = 0.0 \(needs > 0\)"),
+    ({"ret_mean": None}, "not a valid normalisation file for training on"),
+])
+def test_resumed_training_checks_the_reward_statistics_too(change, match, tmp_path):
+    from magnav_agents.factory import restore_vecnormalize
+    from magnav_gym.config import make_config
+    from magnav_gym.envs.sb3 import MagNavSB3VecEnv
+
+    run = _policy_copy(tmp_path / "p")
+    venv = MagNavSB3VecEnv(1, make_config(run / "env.yaml"))
+    restore_vecnormalize(venv, run / "vecnormalize.json")  # the file as `magnav train` wrote it
+    _rewrite_json(run / "vecnormalize.json", **change)
+    with pytest.raises(UserInputError, match=match):
+        restore_vecnormalize(venv, run / "vecnormalize.json")
+
+
+@pytest.mark.parametrize("space, match", [
+    ("  learning_rat: {type: loguniform, low: 1.0e-4, high: 1.0e-3}\n",  # was KeyError: 'score' after Ray ran
+     "space.learning_rat: not a PPO hyperparameter; did you mean 'learning_rate'?"),
+    ("  gamma: {type: uniform, low: 0.9, hgh: 0.99}\n", "space.gamma: a uniform distribution has the keys"),
+    ("  gamma: {type: uniform, low: 0.9, high: .inf}\n", "space.gamma: needs finite numbers"),
+])
+def test_tune_refuses_a_mistyped_space_before_ray_starts(space, match, tmp_path, capsys, monkeypatch):
+    import magnav_gym.experiments.execution as E
+    from magnav_gym.cli import main
+
+    def no_ray(*a, **k):
+        raise AssertionError("Ray was started")
+
+    monkeypatch.setattr(E, "RayBackend", no_ray)
+    (tmp_path / "space.yaml").write_text("base: configs/agents/ppo.yaml\nspace:\n" + space)
+    rc = main(["tune", "--algo", "ppo", "--space", str(tmp_path / "space.yaml"), "--trials", "1", "--timesteps",
+               "20000", "--eval-every", "10000", "--out", str(tmp_path / "t")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and match in err[0], err
+    assert not (tmp_path / "t").exists()
+
+
+def test_tune_refuses_a_base_that_is_not_a_recipe(tmp_path, monkeypatch):
+    from magnav_agents.tune import tune_hyperparameters
+
+    (tmp_path / "space.yaml").write_text("base: configs/env/mc.yaml\nspace:\n  gamma: {type: uniform, low: 0.9, "
+                                         "high: 0.99}\n")
+    with pytest.raises(ConfigError, match="no 'MagNav-v0' mapping of hyperparameters"):
+        tune_hyperparameters("ppo", space=tmp_path / "space.yaml", trials=1, timesteps=20_000, eval_every=10_000,
+                             out=tmp_path / "t", quiet=True)

@@ -80,7 +80,12 @@ def load_suite(path: str | Path | None = None) -> Suite:
     if not isinstance(trials, int) or isinstance(trials, bool) or not 2 <= trials <= 100_000:
         raise ConfigError(f"{p}: trials = {trials!r}: an integer in 2..100000")
     tasks = []
+    if not isinstance(raw.get("tasks") or {}, dict):
+        raise ConfigError(f"{p}: tasks = {raw['tasks']!r}: a mapping of task name -> {{config: <env config>, split: "
+                          "train|test}} (as in the shipped configs/benchmark.yaml)")
     for name, spec in (raw.get("tasks") or {}).items():
+        if not isinstance(name, str) or not name or "/" in name or "," in name:
+            raise ConfigError(f"{p}: task name {name!r}: a non-empty string without '/' or ','")
         ts = from_dict(TaskSpec, spec, f"tasks.{name}")
         if ts.split not in SPLITS:
             raise ConfigError(f"{p}: tasks.{name}.split = {ts.split!r}: must be one of {SPLITS}")
@@ -220,10 +225,9 @@ def _zoo_hyperparams(path: Path) -> dict:
         return {k: v for k, v in pairs}
 
     _Loader.add_constructor("tag:yaml.org,2002:python/object/apply:collections.OrderedDict", ordered)
-    try:
-        data = yaml.load(path.read_text(), Loader=_Loader)  # noqa: S506 - a SafeLoader subclass
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: not a readable rl_zoo3 config ({exc})") from None
+    from ..config import read_yaml
+
+    data = read_yaml(path, loader=_Loader)  # size, UTF-8 and alias expansion checked; YAML errors named
     return data if isinstance(data, dict) else {}
 
 
@@ -238,9 +242,18 @@ def recipe_seeds(name: str, spec: str | Path) -> list[Controller]:
     found: list[tuple[int | None, Path]] = []
     shipped_seed = None
     if (p / "recipe.json").is_file():
-        rec = json.loads((p / "recipe.json").read_text())
+        try:
+            rec = json.loads((p / "recipe.json").read_text(encoding="utf-8"))
+        except (OSError, ValueError, RecursionError) as exc:
+            raise ConfigError(f"{p / 'recipe.json'}: not readable JSON ({exc}); restore the recipe.json that "
+                              "`magnav_agents.ship` wrote") from None
+        seeds_of = rec.get("seeds") if isinstance(rec, dict) else None
+        if not (isinstance(seeds_of, list) and seeds_of and all(
+                isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds_of)):
+            raise ConfigError(f"{p / 'recipe.json'}: 'seeds' must be a non-empty list of training seeds (integers "
+                              f">= 0), got {seeds_of!r}; restore the recipe.json that `magnav_agents.ship` wrote")
         shipped_seed = rec.get("shipped_seed")
-        for s in rec["seeds"]:
+        for s in seeds_of:
             found.append((int(s), p / "seeds" / f"seed{s}" / "model.zip"))
     else:
         cands = sorted(Path(g) for g in glob.glob(str(spec))) if any(c in str(spec) for c in "*?[") else [p]
@@ -260,6 +273,30 @@ def recipe_seeds(name: str, spec: str | Path) -> list[Controller]:
             seed = int(m.group(1)) if m else k
         out.append(Controller(name, "learned", seed, model, shipped=seed == shipped_seed))
     return out
+
+
+def check_learned(controllers, task: Task) -> None:
+    """Load every learned controller once (its env record, interface, weights-only network and statistics:
+    ``magnav_agents.factory.load_agent``), so a model that cannot run is refused before any work, not after
+    the scripted cells. A benchmark never unpickles: a pickled model gets the ways to use it."""
+    learned = [c for c in controllers if c.kind == "learned"]
+    if not learned:
+        return
+    from magnav_agents.factory import UnsafeFileError
+
+    for c in learned:
+        try:
+            c.make(task)
+        except UnsafeFileError as exc:
+            msg = str(exc)
+            if "convert it once" in msg:  # pickled statistics: the conversion makes the model usable here
+                raise UnsafeFileError(f"--learned {c.name}: {msg.replace(', or pass --allow-pickle', '')} (a "
+                                      "benchmark never unpickles)") from None
+            raise UnsafeFileError(
+                f"--learned {c.name}: {msg.split('; load it with', 1)[0]}; a benchmark loads weights and JSON "
+                "statistics only (it has no pickle option): re-save the model with this project's `magnav train`, "
+                f"or score it alone with `magnav evaluate --policy {c.path} --allow-pickle` if you trust the "
+                "file") from None
 
 
 # ------------------------------------------------------------------------------------------ the run
@@ -382,6 +419,7 @@ def _benchmark(learned, scripted, suite, tasks, trials, quick, out, sweep, progr
     controllers = [Controller(m, "scripted") for m in scripted] + [Controller("random", "random")]
     for seeds_of in recipes.values():
         controllers += seeds_of
+    check_learned(controllers, chosen[0])  # every model loads, before any cell runs or any folder is made
     settings = {"suite": str(su.path.resolve()), "seed": su.seed, "trials": n, "quick": bool(quick),
                 "tasks": [t.name for t in chosen], "scripted": list(scripted), "sweep": bool(sweep),
                 "learned": {k: [str(Path(c.path).resolve()) for c in cs] for k, cs in recipes.items()}}
