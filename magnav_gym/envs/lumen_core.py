@@ -426,12 +426,11 @@ class LumenCore:
             self._features(idx, o)
             self.last_obs[idx] = o
         obs = self.last_obs.copy()  # non-finite envs keep their last observation
-        d = self.diag
+        d = self.diag.copy()
         info = {f"reward/{k}": terms[j] for j, k in enumerate(TERMS)}
-        info.update(cost=cost, normal_force=d[:, LP.D_N].copy(), side_force=d[:, LP.D_N_SIDE].copy(),
-                    regime=d[:, LP.D_REGIME].copy(), ref=self.ref_now[:, :2].copy(), along=along, cross=cross,
-                    state=self.state.copy(), step_log=d.copy(), lost=flags[0], nonfinite=flags[1],
-                    success=flags[2])
+        info.update(cost=cost, normal_force=d[:, LP.D_N], side_force=d[:, LP.D_N_SIDE], regime=d[:, LP.D_REGIME],
+                    ref=self.ref_now[:, :2].copy(), along=along, cross=cross, state=self.state.copy(), step_log=d,
+                    lost=flags[0], nonfinite=flags[1], success=flags[2])
         return obs, reward, flags[3], flags[4], info
 
     def _features(self, idx: np.ndarray, out: np.ndarray) -> None:

@@ -146,6 +146,9 @@ _DOC = r"""
     """
 
 
+_BOOL = np.dtype(bool)
+
+
 class MagNavLumenEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
 
@@ -213,8 +216,8 @@ class MagNavLumenEnv(gym.Env):
         if raw.shape not in ((4,), (1, 4)):
             raise UserInputError(f"action must have shape (4,) (a_x, a_y, a_psi, a_theta), got {raw.shape}")
         obs, rew, te, tr, inf = self.core.step(raw.reshape(1, 4))
-        info = {k: (v[0].copy() if v.ndim > 1 else (bool(v[0]) if v.dtype == bool else np.float64(v[0])))
-                for k, v in inf.items()}
+        # row 0 of each entry (the core's info arrays are fresh every step): bools, NumPy float64 scalars, rows
+        info = {k: (bool(v[0]) if v.dtype is _BOOL else v[0]) for k, v in inf.items()}
         terminated, truncated = bool(te[0]), bool(tr[0])
         if terminated or truncated or self.frame >= self._limit:
             # the registered time limit (gym.make's TimeLimit) may cut before the horizon: metrics there too
