@@ -223,6 +223,9 @@ def _check_writable(p: Path, shown: Path) -> None:
     probe_dir = p
     while not probe_dir.exists() and probe_dir != probe_dir.parent:
         probe_dir = probe_dir.parent
+    if probe_dir.exists() and not probe_dir.is_dir():  # a file where a folder of the path should be
+        raise OutputError(f"--out {shown}: {probe_dir} is a file, not a folder, so nothing can be created under "
+                          "it; pass a folder path")
     if not probe_dir.is_dir() or not os.access(probe_dir, os.W_OK | os.X_OK):
         raise OutputError(f"--out {shown}: cannot write there ({probe_dir} is not a writable folder); pass a "
                           "writable folder")

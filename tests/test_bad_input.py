@@ -328,3 +328,37 @@ def test_benchmark_checks_every_model_before_any_cell_runs(kind, match, tmp_path
     assert "--learned pk:" in line and "or pass --allow-pickle" not in line
     assert "`magnav evaluate --allow-pickle`" not in line  # the advice names the command that has the flag, once
     assert not (tmp_path / "b").exists()
+
+
+@pytest.mark.parametrize("argv", [
+    ["reproduce", "--quick", "--no-learned"],  # was NotADirectoryError
+    ["train", "--algo", "ppo", "--timesteps", "8192"],  # was NotADirectoryError
+    ["run", "--seconds", "1"],
+    ["benchmark", "--trials", "2", "--tasks", "bench", "--no-sweep"],
+    ["calibrate", "calibration/example.yaml"],
+])
+@pytest.mark.parametrize("under", [False, True])
+def test_out_naming_an_existing_file_is_refused_for_every_command(argv, under, tmp_path, capsys, monkeypatch):
+    """fileio.output_dir, the one output rule: a file named by --out, or standing where one of its folders
+    should be, is refused in one line before any work."""
+    if argv[0] == "train":
+        pytest.importorskip("stable_baselines3")
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "a-file").write_text("x")
+    out = "a-file/sub" if under else "a-file"
+    match = "a-file is a file, not a folder" if under else "a file of that name is in the way"
+    _one_line(capsys, [*argv, "--out", out], match)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a-file"] and (tmp_path / "a-file").read_text() == "x"
+
+
+@pytest.mark.parametrize("argv", [
+    ["run"],  # was gymnasium.error.Error
+    ["evaluate", "--policy", "mode1", "--episodes", "2"],
+    ["compare", "--trials", "2"],
+    ["benchmark", "--trials", "2"],
+    ["constrained", "--trials", "2"],
+])
+def test_a_negative_seed_is_refused_for_every_command(argv, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    _one_line(capsys, [*argv, "--seed", "-5"], "--seed -5: a non-negative integer")
+    assert list(tmp_path.iterdir()) == []

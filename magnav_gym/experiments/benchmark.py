@@ -419,7 +419,6 @@ def _benchmark(learned, scripted, suite, tasks, trials, quick, out, sweep, progr
     controllers = [Controller(m, "scripted") for m in scripted] + [Controller("random", "random")]
     for seeds_of in recipes.values():
         controllers += seeds_of
-    check_learned(controllers, chosen[0])  # every model loads, before any cell runs or any folder is made
     settings = {"suite": str(su.path.resolve()), "seed": su.seed, "trials": n, "quick": bool(quick),
                 "tasks": [t.name for t in chosen], "scripted": list(scripted), "sweep": bool(sweep),
                 "learned": {k: [str(Path(c.path).resolve()) for c in cs] for k, cs in recipes.items()}}
@@ -428,6 +427,7 @@ def _benchmark(learned, scripted, suite, tasks, trials, quick, out, sweep, progr
     offers = ("--overwrite", "--resume") if command == "benchmark" else ("--overwrite",)
     outdir = output_dir(out, "benchmark-quick" if quick else "benchmark", overwrite, command=command,
                         settings=settings, resume=resume, offers=offers)  # checked before any work
+    check_learned(controllers, chosen[0])  # every model loads before any cell runs (a refusal releases the folder)
 
     from .execution import progress_map
     from .results import ResultsDir
