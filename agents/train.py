@@ -5,8 +5,9 @@ Hyperparameters come from ``configs/agents/<algo>.yaml`` in rl_zoo3's format (ke
 configs/agents/ppo.yaml`` reads the same file. Training runs on the batched plant (one compiled call
 for all envs) under ``VecNormalize``; every checkpoint saves the model and its normalisation statistics;
 ``--resume`` continues from the last checkpoint with the step counter intact. TensorBoard gets SB3's own
-scalars plus the reward terms from ``info`` and the task metrics (Er, ErMax, In, NMax, cost) of periodic
-evaluation episodes on fixed seeds.
+scalars plus the reward terms and cost from ``info`` (``task/...``) and, under ``eval/``, the task metrics
+(Er, ErMax, In, NMax, N_rms, T_over) and the episode cost (``eval/cost``) of periodic evaluation episodes on
+fixed seeds.
 """
 
 from __future__ import annotations
@@ -161,6 +162,8 @@ def _metrics_callback(eval_every: int, n_episodes: int, seed: int, env_cfg, outd
             out = {k: float(np.nanmean(r.metrics[k])) for k in ("Er", "ErMax", "In", "NMax", "N_rms", "T_over", "T")}
             for k, v in out.items():
                 self.logger.record(f"eval/{k}", v)
+            # the episode's safety cost (the sum of info["cost"]; MagNav-LowLoad-v0's budget is per episode)
+            self.logger.record("eval/cost", float(np.mean(r.cost)))
             self.logger.record("eval/terminated_fraction", float(np.mean(r.terminated)))
             mc = run_controller(pol, self._mc, self._seeds, interface=self._cfg)
             for k in ("Er", "NMax"):

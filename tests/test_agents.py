@@ -36,6 +36,11 @@ def test_short_training_save_load_predict(algo, confs, tmp_path):
     rec = json.loads((out / "train.json").read_text())
     assert rec["total_timesteps"] >= 256 and rec["env_steps_per_s"] > 0
     assert list((out / "tb").rglob("events.out.tfevents*"))
+    from magnav_agents.curves import read_scalars
+
+    sc = read_scalars(out)
+    for tag in ("eval/Er", "eval/NMax", "eval/cost", "task/cost"):  # eval/cost: promised, and now logged
+        assert sc.get(tag) and all(np.isfinite(v) and v >= 0 for _, v in sc[tag]), tag
     pol = load_agent(out / "model.zip")
     assert pol.obs_rms is not None  # the statistics came with the model
     venv = make_vec_env(2, seed=3, overrides=SHORT, norm_path=out / "vecnormalize.json", training=False)
@@ -250,3 +255,65 @@ def test_ship_refuses_to_replace_a_shipped_recipe_and_writes_nothing_on_a_bad_ru
     assert rec["shipped_seed"] == 0 and rec["seeds"] == [0]
     assert not (dest / "seeds" / "seed9").exists() and (dest / "README.md").read_text() == "kept"
     assert (dest / "seeds" / "seed0" / "model.zip").read_bytes() == (src / "model.zip").read_bytes()
+
+
+def _tb_run(folder, points: dict[str, list[tuple[int, float]]]):
+    """Event files written by SB3's own TensorBoard logger (what magnav train and rl_zoo3 use)."""
+    from stable_baselines3.common.logger import configure
+
+    log = configure(str(folder), ["tensorboard"])
+    for step in sorted({s for v in points.values() for s, _ in v}):
+        for tag, v in points.items():
+            for s, x in v:
+                if s == step:
+                    log.record(tag, x)
+        log.dump(step)
+    log.close()
+
+
+def test_curves_short_runs_zoo_layouts_and_the_command_line(tmp_path, capsys):
+    """Issue 25 §3.8: a run with one evaluation draws its points (no blank panel, only panels with data);
+    rl_zoo3's layouts (<tensorboard-log>/<env>/<ALGO>_<k>/, or only evaluations.npz) are read, one line per
+    run; the command without an argument or on a folder with nothing to draw says so in one line."""
+    from magnav_agents import curves
+
+    short = tmp_path / "short"
+    _tb_run(short / "tb" / "PPO_1", {"rollout/ep_rew_mean": [(256, -300.0)], "eval/Er": [(256, 2.0 ** -9)],
+                                     "eval/cost": [(256, 4.0)]})
+    assert curves.read_scalars(short) == {"rollout/ep_rew_mean": [(256, -300.0)], "eval/Er": [(256, 2.0 ** -9)],
+                                          "eval/cost": [(256, 4.0)]}
+    fig = curves.learning_curve_figure(short)
+    shown = [ax for ax in fig.axes if ax.get_visible()]
+    assert [ax.get_ylabel() for ax in shown] == ["episode return", "Er (mm), eval episodes",
+                                                 "episode cost, eval episodes"]
+    for ax in shown:  # every drawn panel has its point, as a visible marker
+        (line,) = ax.get_lines()
+        assert len(line.get_xdata()) == 1 and line.get_marker() == "o"
+    assert shown[1].get_lines()[0].get_ydata()[0] == 1e3 * 2.0 ** -9  # mm
+
+    zoo = tmp_path / "zoo_tb"
+    for k, r in ((1, -500.0), (2, -400.0)):
+        _tb_run(zoo / "MagNav-v0" / f"PPO_{k}", {"rollout/ep_rew_mean": [(64, r), (128, r + 50)],
+                                                  "eval/mean_reward": [(128, r + 60)]})
+    runs = curves.read_runs(zoo)
+    assert sorted(runs) == ["MagNav-v0/PPO_1", "MagNav-v0/PPO_2"]
+    assert runs["MagNav-v0/PPO_2"]["rollout/ep_rew_mean"] == [(64, -400.0), (128, -350.0)]
+    fig = curves.learning_curve_figure(zoo)
+    assert [len(ax.get_lines()) for ax in fig.axes if ax.get_visible()] == [2, 2]  # one line per zoo run
+
+    npz = tmp_path / "zoo_logs" / "ppo" / "MagNav-v0_1"
+    npz.mkdir(parents=True)
+    np.savez(npz / "evaluations.npz", timesteps=np.array([100, 200]), results=np.array([[-9.0, -11.0], [-5.0, -7.0]]),
+             ep_lengths=np.array([[30, 30], [30, 30]]))
+    assert curves.read_scalars(tmp_path / "zoo_logs")["eval/mean_reward"] == [(100, -10.0), (200, -6.0)]
+    assert curves.main([str(tmp_path / "zoo_logs"), "--out", str(tmp_path / "c.png")]) == 0
+    assert (tmp_path / "c.png").stat().st_size > 1000
+
+    with pytest.raises(SystemExit) as e:
+        curves.main([])  # argparse's usage line, not an IndexError
+    assert e.value.code == 2 and "run" in capsys.readouterr().err
+    (tmp_path / "empty").mkdir()
+    assert curves.main([str(tmp_path / "empty")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "no learning-curve scalars" in err and "--tensorboard-log" in err
+    assert curves.main([str(tmp_path / "missing")]) == 2 and "is not a folder" in capsys.readouterr().err
