@@ -4,6 +4,7 @@
     python benchmarks/bench_calibrate.py --log-only
     python benchmarks/bench_calibrate.py --recovery 12 [--backend ray]   # the recovery study instead
     python benchmarks/bench_calibrate.py --draws 20 [--json out.json]   # issue 25's identifiability test
+    python benchmarks/bench_calibrate.py --gain-profiles results/pc   # per-gain profiles of a target fit
 
 Prints, per kind: wall time, the work done (plants replayed / closed-loop episodes) and its rate, and
 what the fit found (so the timing belongs to a fit that worked). ``--recovery N`` fits the example run
@@ -13,7 +14,8 @@ fits N hidden parameter sets drawn within the example's bounds (``calibrate.reco
 scripted controllers and four scenarios in turn, starts 30 % away, the first ``--frames`` frames of each
 log, a small search) and checks issue 25's property: every parameter reported identified within 3 of its
 reported standard deviations of the truth in >= 95 % of the fits, none reported identified at < 1 % with
-an error > 10 %.
+an error > 10 %. ``--gain-profiles DIR`` profiles every controller gain of a finished target-metric fit
+(``magnav calibrate calibration/paper_controllers.yaml --out DIR``): see ``gain_profiles``.
 """
 
 from __future__ import annotations
@@ -34,7 +36,10 @@ def main() -> None:
                     "the slow test's)")
     ap.add_argument("--json", default=None, help="--draws: also write the per-fit rows here")
     ap.add_argument("--backend", default="local", choices=["local", "ray"])
+    ap.add_argument("--gain-profiles", default=None, metavar="DIR", help="instead: profile the gains of this fit")
     args = ap.parse_args()
+    if args.gain_profiles:
+        return gain_profiles(args.gain_profiles)
     if args.draws:
         return draws(args.draws, args.frames, args.backend, args.json)
     if args.recovery:
@@ -103,6 +108,71 @@ def draws(n: int, frames: int, backend: str, json_path: str | None) -> None:
         from pathlib import Path
 
         Path(json_path).write_text(json.dumps(rows, indent=1, default=float))
+
+
+def gain_profiles(fit_dir: str, other_grid: int = 9) -> None:
+    """The profile verdict on a target-metric fit's controller gains (issue 22: "the identifiability verdict of
+    each gain"). A gain of controller m acts only on m's metrics, so its profile needs only m's other free gains
+    re-optimised: at every ``profile_points`` value of the gain (in the search's units, log10 for log_scale), the
+    other gain of the same controller takes the best of ``other_grid`` values across its bounds and its fitted
+    value (one closed-loop batch per gain, on the fit's trial seed). chi2 is the fit's: relative errors over the
+    tolerance, squared, m's cells (the others' are constant along the profile). The threshold 3.84 is then in
+    tolerance units, not a noise level: a gain whose profile stays below it everywhere cannot be pinned by the
+    targets at that tolerance; a statistical interval would need each metric's Monte Carlo standard error in
+    place of the tolerance."""
+    from pathlib import Path
+
+    import numpy as np
+
+    from magnav_gym.experiments import calibrate as C
+    from magnav_gym.experiments.rollout import trial_seeds
+
+    rep = json.loads((Path(fit_dir) / "calibration.json").read_text())
+    spec = C.load_spec(rep["spec"])
+    settings, tol, tseed, _ = C._load_targets(spec)
+    seeds = {st.name: trial_seeds(tseed, st.trials) for st in settings}
+    fitted = rep["fitted"]
+    free = [f for f in spec.free if C.controller_param(f.param) is not None]
+    u = {f.param: (np.log10(fitted[f.param]) if f.log_scale else fitted[f.param]) for f in free}
+    bounds = {f.param: ((np.log10(f.lower), np.log10(f.upper)) if f.log_scale else (f.lower, f.upper)) for f in free}
+    t0 = time.perf_counter()
+    print(f"| gain | fitted | profile 95 % interval (tolerance units) | max rise | verdict | points x others |\n"
+          "|---|---:|---|---:|---|---|")
+    for f in free:
+        mode = C.controller_param(f.param)[0]
+        others = [g for g in free if g is not f and C.controller_param(g.param)[0] == mode]
+        lo, hi = bounds[f.param]
+        pts = C.profile_points(u[f.param], lo, hi, 0.02 * (hi - lo))
+        grids = [np.append(np.linspace(*bounds[g.param], other_grid), u[g.param]) for g in others]
+        combos = np.array(np.meshgrid(*grids, indexing="ij")).reshape(len(others), -1).T if others else np.zeros((1, 0))
+        cands = []
+        for v in pts:
+            for row in combos:
+                c = {g.param: float(fitted[g.param]) for g in free}
+                for g, w in [(f, v)] + list(zip(others, row)):
+                    c[g.param] = float(10.0 ** w if g.log_scale else w)
+                cands.append(c)
+        cands.append({g.param: float(fitted[g.param]) for g in free})  # the fit itself
+        chi = np.zeros(len(cands))
+        for st in settings:
+            if mode not in st.targets:
+                continue
+            m = C.closed_loop_metrics(st, mode, cands, seeds[st.name])
+            for k, target in st.targets[mode].items():
+                chi += np.nan_to_num((m[k] / target - 1.0) / tol, nan=1e3) ** 2
+            chi += np.where(m["lost"], C.LOST_PENALTY, 0.0)
+        prof = chi[:-1].reshape(len(pts), len(combos)).min(axis=1)
+        vals, prof = np.append(pts, u[f.param]), np.append(prof, chi[-1])
+        order = np.argsort(vals)
+        summ = C.profile_summary(vals[order], prof[order], u[f.param])
+        verdict = C.profile_verdict(summ, u[f.param]) if not f.log_scale else (
+            "no" if not (summ["rises_lower"] and summ["rises_upper"]) else
+            C._verdict(np.log(10) * summ["std"]))  # a log10 std -> a relative std
+        iv = [10.0 ** x if f.log_scale else x for x in summ["interval"]]
+        print(f"| {f.param} | {fitted[f.param]:.4g} | [{iv[0]:.3g}, {iv[1]:.3g}]"
+              + ("" if summ["rises_lower"] and summ["rises_upper"] else " (reaches a bound)")
+              + f" | {summ['max_rise']:.3g} | {verdict} | {len(pts)} x {len(combos)} |", flush=True)
+    print(f"\n{time.perf_counter() - t0:.0f} s; load average {os.getloadavg()[0]:.1f}")
 
 
 def recovery(n: int, backend: str) -> None:

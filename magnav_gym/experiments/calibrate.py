@@ -543,7 +543,17 @@ def _fit_log(spec: CalibrationSpec, base: PlantParams, log: RunLog, sigma: np.nd
     profile = chi2_all_lat(sim_of(x_fit))[0]
     resid = resid_at(latency)
     jac = jac_at(latency)(x_fit)  # at the end point (the covariance's Jacobian)
-    return SimpleNamespace(cont=cont, names=names, lo=lo, hi=hi, scale=scale, lat_range=lat_range, lat_free=lat_free,
+
+    def refit(x):
+        """Polish again from ``x`` (least squares to convergence at its best latency, then the compass search):
+        (x, latency, Jacobian, chi2 per latency at x)."""
+        d = polish(np.asarray(x, dtype=float), FULL_NFEV, FULL_TOL)
+        lat = d["latency"]
+        xp, _ = _pattern_polish(lambda pts: np.sum(residuals(sim_of(pts), log, lat, sigma) ** 2, axis=1),
+                                np.asarray(d["ls"].x, dtype=float), lo, hi)
+        return xp, lat, jac_at(lat)(xp), chi2_all_lat(sim_of(xp))[0], resid_at(lat)
+
+    return SimpleNamespace(refit=refit, cont=cont, names=names, lo=lo, hi=hi, scale=scale, lat_range=lat_range, lat_free=lat_free,
                            de=de, polished=polished, ls=ls, latency=latency, profile=profile, x_fit=x_fit,
                            resid=resid, sim_of=sim_of, evals=evals, encoder_start=encoder_start, jac=jac,
                            pattern=pattern)
@@ -694,9 +704,10 @@ def profile_summary(values, chi2, value: float, threshold: float = PROFILE_DCHI2
 
 
 def profile_verdict(summary: dict, value: float) -> str:
-    """'no' unless the profile rises past the threshold on both sides within the bounds, whatever the
-    Jacobian says; then the profile std relative to the value: yes / weakly / no (``_verdict``)."""
-    if not (summary["rises_lower"] and summary["rises_upper"]):
+    """'no' unless the profile rises past the threshold on both sides within the bounds and its interval holds
+    the fitted value, whatever the Jacobian says; then the profile std relative to the value: yes / weakly / no
+    (``_verdict``)."""
+    if not (summary["rises_lower"] and summary["rises_upper"] and summary["contains_fit"]):
         return "no"
     return _verdict(summary["std"] / abs(value) if value else math.inf)
 
@@ -773,65 +784,86 @@ def _calibrate(spec_path, out, quiet, progress, bootstrap_replicates, backend, o
             "cont", "names", "lo", "hi", "lat_range", "lat_free", "de", "polished", "ls", "latency", "profile",
             "x_fit", "resid", "sim_of", "evals", "scale"))
     minima = _distinct_minima(polished, names, lo, hi)
-    r_fit = resid(x_fit)
-    m, nfree = r_fit.size, len(x_fit)
-    chi2 = float(np.sum(r_fit ** 2))
-    s2 = chi2 / max(m - nfree, 1)
-    # The covariance of the estimator, a sandwich A+ B A+ (A = J^T J in the spec's noise units, B = J^T S J
-    # with S each channel's residual variance at the fit): the fit weighs the channels by the spec's noise
-    # levels, which need not be the log's. One global factor s^2 A+ (as before) let noise-free encoders pull
-    # s^2 to ~0.35 and understated the camera-fitted parameters' spread ~2x (the recovery study of
-    # benchmarks/bench_calibrate.py). One SVD of J in bound-scaled units also gives the blind directions
-    # (a singular value below 1e-6 of the largest).
-    js = fit.jac * scale
-    _, svs, vts = np.linalg.svd(js, full_matrices=False)
-    a_pinv = (vts.T / np.where(svs > svs[0] * 1e-10, svs ** 2, np.inf)) @ vts
-    row_var = np.repeat(np.mean(r_fit.reshape(3, log.frames) ** 2, axis=1), log.frames)
-    jw = js * np.sqrt(row_var)[:, None]
-    cov = a_pinv @ (jw.T @ jw) @ a_pinv * np.outer(scale, scale)
-    std = np.sqrt(np.maximum(np.diag(cov), 0.0))
-    blind = np.zeros(nfree, dtype=bool)
-    for kk in range(nfree):
-        if svs[kk] < 1e-6 * svs[0]:
-            blind |= np.abs(vts[kk]) > 0.3
-    with np.errstate(invalid="ignore", divide="ignore"):
-        corr = cov / np.outer(std, std)
-    std = np.where(blind, np.inf, std)  # the data does not see it: no finite uncertainty, not a false 0
-    # The verdict: chi2 profiles (see PROFILE_DCHI2), each channel's residuals over max(its stated noise level,
-    # its residual RMS at the fit), so that a log noisier than the spec says cannot sharpen a profile (a quieter
-    # one keeps the stated level: conservative). The others are re-optimised at every profile point.
-    prof_sigma = sigma * np.sqrt(np.maximum(np.mean(r_fit.reshape(3, log.frames) ** 2, axis=1), 1.0))
-    before = evals["replayed_plants"]
-    t_prof = time.perf_counter()
-
-    def rfun_at(L):
-        return lambda X: np.concatenate([residuals(sim_of(X[k:k + PROFILE_CHUNK]), log, L, prof_sigma)
-                                         for k in range(0, len(X), PROFILE_CHUNK)])
-
-    chi_fit_p = float(np.sum(rfun_at(latency)(x_fit[None]) ** 2))
-    profiles = {}
-    for i, f in enumerate(cont[:-1]):  # the MO's start position (a nuisance) is not profiled
-        local = std[i] if np.isfinite(std[i]) else PROFILE_FD * scale[i]
-        near = float(np.clip(0.5 * local, 1e-4 * scale[i], 0.05 * scale[i]))
+    refit = None
+    for attempt in range(2):
+        r_fit = resid(x_fit)
+        m, nfree = r_fit.size, len(x_fit)
+        chi2 = float(np.sum(r_fit ** 2))
+        s2 = chi2 / max(m - nfree, 1)
+        # The covariance of the estimator, a sandwich A+ B A+ (A = J^T J in the spec's noise units, B = J^T S J
+        # with S each channel's residual variance at the fit): the fit weighs the channels by the spec's noise
+        # levels, which need not be the log's. One global factor s^2 A+ (as before) let noise-free encoders pull
+        # s^2 to ~0.35 and understated the camera-fitted parameters' spread ~2x (the recovery study of
+        # benchmarks/bench_calibrate.py). One SVD of J in bound-scaled units also gives the blind directions
+        # (a singular value below 1e-6 of the largest).
+        js = fit.jac * scale
+        _, svs, vts = np.linalg.svd(js, full_matrices=False)
+        a_pinv = (vts.T / np.where(svs > svs[0] * 1e-10, svs ** 2, np.inf)) @ vts
+        row_var = np.repeat(np.mean(r_fit.reshape(3, log.frames) ** 2, axis=1), log.frames)
+        jw = js * np.sqrt(row_var)[:, None]
+        cov = a_pinv @ (jw.T @ jw) @ a_pinv * np.outer(scale, scale)
+        std = np.sqrt(np.maximum(np.diag(cov), 0.0))
+        blind = np.zeros(nfree, dtype=bool)
+        for kk in range(nfree):
+            if svs[kk] < 1e-6 * svs[0]:
+                blind |= np.abs(vts[kk]) > 0.3
         with np.errstate(invalid="ignore", divide="ignore"):
-            slope = cov[:, i] / cov[i, i] if np.isfinite(std[i]) and cov[i, i] > 0 else None
-        pr = profile_parameter(rfun_at(latency), x_fit, chi_fit_p, lo, hi, i, near, slope)
-        # every point at its best latency (the others re-optimised at the fit's latency)
-        sims = [sim_of(pr["others"][k:k + PROFILE_CHUNK]) for k in range(0, len(pr["others"]), PROFILE_CHUNK)]
-        all_lat = np.stack([np.concatenate([np.sum(residuals(sm, log, L, prof_sigma) ** 2, axis=1) for sm in sims])
-                            for L in lat_range], axis=1) if lat_free else pr["chi2"][:, None]
-        chi_p = np.minimum(pr["chi2"], all_lat.min(axis=1))
-        summ = profile_summary(pr["values"], chi_p, float(x_fit[i]))
-        profiles[f.param] = {"values": pr["values"].tolist(), "chi2": chi_p.tolist(),
-                             "dchi2": (chi_p - chi_p.min()).tolist(),
-                             "latency": [int(lat_range[k]) for k in np.argmin(all_lat, axis=1)] if lat_free
-                             else None, **summ}
-    lat_prof = None
-    if lat_free:
-        lat_prof = latency_profile(rfun_at, x_fit, lat_range, lo, hi, lower_is_physical=True)
-    prof_cost = {"plants": evals["replayed_plants"] - before, "seconds": time.perf_counter() - t_prof,
-                 "noise": prof_sigma.tolist(), "threshold_dchi2": PROFILE_DCHI2,
-                 "fit_chi2": chi_fit_p}
+            corr = cov / np.outer(std, std)
+        std = np.where(blind, np.inf, std)  # the data does not see it: no finite uncertainty, not a false 0
+        # The verdict: chi2 profiles (see PROFILE_DCHI2), each channel's residuals over max(its stated noise level,
+        # its residual RMS at the fit), so that a log noisier than the spec says cannot sharpen a profile (a quieter
+        # one keeps the stated level: conservative). The others are re-optimised at every profile point.
+        prof_sigma = sigma * np.sqrt(np.maximum(np.mean(r_fit.reshape(3, log.frames) ** 2, axis=1), 1.0))
+        before = evals["replayed_plants"]
+        t_prof = time.perf_counter()
+
+        def rfun_at(L):
+            return lambda X: np.concatenate([residuals(sim_of(X[k:k + PROFILE_CHUNK]), log, L, prof_sigma)
+                                             for k in range(0, len(X), PROFILE_CHUNK)])
+
+        chi_fit_p = float(np.sum(rfun_at(latency)(x_fit[None]) ** 2))
+        profiles, prof_best = {}, {}
+        for i, f in enumerate(cont[:-1]):  # the MO's start position (a nuisance) is not profiled
+            local = std[i] if np.isfinite(std[i]) else PROFILE_FD * scale[i]
+            near = float(np.clip(0.5 * local, 1e-4 * scale[i], 0.05 * scale[i]))
+            with np.errstate(invalid="ignore", divide="ignore"):
+                slope = cov[:, i] / cov[i, i] if np.isfinite(std[i]) and cov[i, i] > 0 else None
+            pr = profile_parameter(rfun_at(latency), x_fit, chi_fit_p, lo, hi, i, near, slope)
+            # every point at its best latency (the others re-optimised at the fit's latency)
+            sims = [sim_of(pr["others"][k:k + PROFILE_CHUNK]) for k in range(0, len(pr["others"]), PROFILE_CHUNK)]
+            all_lat = np.stack([np.concatenate([np.sum(residuals(sm, log, L, prof_sigma) ** 2, axis=1) for sm in sims])
+                                for L in lat_range], axis=1) if lat_free else pr["chi2"][:, None]
+            chi_p = np.minimum(pr["chi2"], all_lat.min(axis=1))
+            summ = profile_summary(pr["values"], chi_p, float(x_fit[i]))
+            jb = int(np.argmin(chi_p))
+            prof_best[f.param] = (float(chi_p[jb]), pr["others"][jb],
+                                  int(lat_range[int(np.argmin(all_lat[jb]))]) if lat_free else latency)
+            profiles[f.param] = {"values": pr["values"].tolist(), "chi2": chi_p.tolist(),
+                                 "dchi2": (chi_p - chi_p.min()).tolist(),
+                                 "latency": [int(lat_range[k]) for k in np.argmin(all_lat, axis=1)] if lat_free
+                                 else None, **summ}
+        lat_prof = None
+        if lat_free:
+            lat_prof = latency_profile(rfun_at, x_fit, lat_range, lo, hi, lower_is_physical=True)
+        prof_cost = {"plants": evals["replayed_plants"] - before, "seconds": time.perf_counter() - t_prof,
+                     "noise": prof_sigma.tolist(), "threshold_dchi2": PROFILE_DCHI2,
+                     "fit_chi2": chi_fit_p}
+        if lat_free:
+            j = int(np.argmin(lat_prof["chi2"]))
+            prof_best["sensor.latency_frames"] = (float(lat_prof["chi2"][j]), lat_prof["others"][j], lat_range[j])
+        # A profile point below the fit by more than the threshold: the fit is not the global minimum (a small
+        # search can end in a secondary basin; measured: drive coupling 0.90 against a hidden 1.28, chi2 170.5
+        # against 147.1 at the truth, with the coupling's profile at 1.24-1.27). Polish once from the lowest
+        # such point and redo the verdict there; a fit still outside a profile's interval is not identified.
+        k_best = min(prof_best, key=lambda k: prof_best[k][0]) if prof_best else None
+        if attempt == 0 and k_best is not None and prof_best[k_best][0] < chi_fit_p - PROFILE_DCHI2:
+            c_old = float(np.sum(resid(x_fit) ** 2))
+            x_fit, latency, jac, profile, resid = fit.refit(prof_best[k_best][1])
+            fit.jac = jac
+            refit = {"from_profile_of": k_best, "chi2_before": c_old, "chi2_after": float(np.sum(resid(x_fit) ** 2)),
+                     "profile_chi2": prof_best[k_best][0], "seconds": prof_cost["seconds"]}
+            continue
+        break
     params = {}
     for i, f in enumerate(cont):
         at_bound = bool(min(x_fit[i] - lo[i], hi[i] - x_fit[i]) < 1e-6 * scale[i])
@@ -902,7 +934,7 @@ def _calibrate(spec_path, out, quiet, progress, bootstrap_replicates, backend, o
            "optimiser": {"de_generations": int(de.nit), "de_chi2": float(de.fun), "ls_status": int(ls.status),
                          "ls_nfev": int(sum(d["ls"].nfev for d in polished)), "ls_starts": len(polished),
                          "replayed_plants": evals["replayed_plants"], "encoder_start": fit.encoder_start,
-                         "pattern_polish": fit.pattern},
+                         "pattern_polish": fit.pattern, "refit_from_profile": refit},
            "profiles": {k: {kk: vv for kk, vv in v.items()} for k, v in profiles.items()},
            "profile_cost": prof_cost,
            "minima": minima,
@@ -1104,10 +1136,16 @@ def _report_md(rep: dict) -> str:
            f"calibration.json ({pc['plants']} plants replayed, {pc['seconds']:.1f} s). Channel noise levels of the "
            "profiles (max of the stated level and the fit's residual RMS): "
            + ", ".join(f"{k} {v:.3g}" for k, v in zip(("x_cam", "x_m", "theta_m"), pc["noise"])) + "."]
+    rf = rep["optimiser"].get("refit_from_profile")
+    if rf:
+        md += ["", f"The profile of {rf['from_profile_of']} found chi2 {rf['profile_chi2']:.1f}, below the first fit's "
+               f"{rf['chi2_before']:.1f} by more than the threshold: the fit was polished again from there (chi2 "
+               f"{rf['chi2_after']:.1f}) and every profile redone."]
     for k, p in rep["parameters"].items():
         if not p["profile"]["contains_fit"]:
             md += ["", f"{k}: the profile reached a lower chi2 at {p['profile']['best_value']:.4g} than the fit: "
-                   "the fit is not the global minimum along it (refit with more DE generations or polish starts)."]
+                   "the fit is not the global minimum along it, so it is not identified (refit with more DE generations or "
+                   "polish starts)."]
     for k, p in rep["parameters"].items():
         sc = p.get("range_scan")
         if sc and sc["acts"]:
