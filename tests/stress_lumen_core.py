@@ -35,7 +35,7 @@ def _config(task: str, latency: int, mode: str):
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--frames", type=int, default=600)
-    frames = max(ap.parse_args(argv).frames, NOISE_BLOCK + 20)
+    frames = max(ap.parse_args(argv).frames, NOISE_BLOCK + 60)  # envs reset in the first 40 run out
     rng = np.random.default_rng(0)
     steps = refills = 0
     for k, (n, latency, mode) in enumerate(((1, 0, "absolute"), (5, 3, "incremental"), (70, 3, "absolute"))):
