@@ -13,7 +13,7 @@ shared machine slows them alike; the ratios are formed per round (median and min
   ms/step      predict() time per control step (sampling, K x H rollouts, weighting, shift): wall clock, and
                the process's CPU time (what the step costs on a core of its own: the VM is shared)
   x budget     ms/step / (1000 / camera rate) ms: < 1 is real time
-  x env.step   ms/step / the same round's single-env step time (the env's own cost per frame)
+  x env.step   ms/step / the same round's single-env step time (the env's own cost per frame), wall and CPU
 
 ``--accuracy``: along LumenMode1 episodes of MagNav-Lumen-Arc-v0 and -v0 (seed 1, 200 frames), one frame of the
 planner's model with substep_factor f from the env's state and command against the env's own frame: MO
@@ -148,13 +148,14 @@ def main(argv=None) -> int:
     print(f"\n{a.env}: {a.rounds} rounds x {a.frames} control steps per case; budget {period_ms:.1f} ms per step "
           "(30 Hz); cpu = process CPU time (both threads for the threaded case)")
     print(f"{'case':44s} {'wall ms/step med (min-max)':>26s} {'cpu ms/step':>24s} {'wall x budget':>24s} "
-          f"{'cpu x budget':>24s} {'wall x env.step':>26s}")
+          f"{'cpu x budget':>24s} {'wall x env.step':>26s} {'cpu x env.step':>24s}")
     for c in cases:
         xs, cs = ms[c.label], cpu[c.label]
         row = f"{c.label:44s} {_fmt(xs):>26s} {_fmt(cs):>24s}"
         if c.label != "env.step":
             row += (f" {_fmt([x / period_ms for x in xs]):>24s} {_fmt([x / period_ms for x in cs]):>24s} "
-                    f"{_fmt([x / b for x, b in zip(xs, base)]):>26s}")
+                    f"{_fmt([x / b for x, b in zip(xs, base)]):>26s} "
+                    f"{_fmt([x / b for x, b in zip(cs, cpu['env.step'])]):>24s}")
         print(row)
     print(f"\nload average after: {os.getloadavg()}")
     if a.accuracy:

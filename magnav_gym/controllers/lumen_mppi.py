@@ -9,14 +9,19 @@ information-theoretic form of MPPI). Every control step it
 2. samples K action sequences over H frames, u_k = u_nom + eps_k, eps_k Gaussian of std sigma per frame and axis
    (action units), correlated in time as AR(1) (eps_j = b eps_{j-1} + sqrt(1 - b^2) w_j, b = ``smoothing``:
    a sequence explores a sustained offset, not frame-to-frame jitter the drives filter out anyway), clipped to
-   [-1, 1] as the env clips; sample 0 is the nominal itself,
+   [-1, 1] as the env clips; sample 0 is the nominal itself; a share ``prior_fraction`` (1/8) of the samples is
+   drawn around a second mean, mode 1's P term over the horizon (``prior``; sample 1 is it unperturbed), a
+   mixture proposal that keeps mode 1's way out of a wall or a bend within reach of the weights,
 3. rolls the K sequences out as ONE batch through ``physics.lumen_plant`` (the env's packed parameters, force
    table, route channel, substeps; H calls of the plant kernel over K rows),
 4. scores each with the env's own reward terms (``MagNavLumenEnv`` docstring, the env's weights): the tracking
    integral, the floor and side-wall load integrals, the action rate, the safety cost's weight, and the lost
-   penalty (w_l x the frames left, once; a rollout stops costing once lost or at the goal, as an episode ends),
-   S_k = -sum of the rewards over the horizon. One planner-only term: a frame that ends with the MO farther than
-   ``reach`` (5 mm) from the magnet in x-y costs w_l ((d - reach) / e_s)^2 more (w_l the env's lost weight, e_s
+   penalty (w_l x the frames left, once; a rollout stops costing once lost, as an episode ends there),
+   S_k = -sum of the rewards over the horizon. The goal's termination is not modelled: the env's reward is
+   negative every frame (the floor load alone costs ~2 per frame), so a planner that stops costing at the goal
+   races the MO there ahead of the reference (measured with it: MagNav-Lumen-SBend-v0 seed 105, Er 22.8 mm,
+   ErMax 43 mm, yet a success); without it the MO reaches the goal with the reference. One planner-only term:
+   a frame that ends with the MO farther than ``reach`` (5 mm) from the magnet in x-y costs w_l ((d - reach) / e_s)^2 more (w_l the env's lost weight, e_s
    its 1 mm error scale); the env loses the MO only at 20 mm. Without it the
    planner trades tracking for load the way the reward invites (pulling the magnet off the MO lowers the floor
    load N far more than the 1-2 mm of error costs, the side wall taking the lateral load: measured on
@@ -55,7 +60,7 @@ from ..physics import lumen_plant as LP
 from ..physics.lumen_geometry import reference_point
 
 DEFAULTS = {"samples": 128, "horizon": 10, "temperature": 1.0, "sigma": (0.02, 0.02, 0.05, 0.05),
-            "substep_factor": 4, "reach": 0.005, "smoothing": 0.8}
+            "substep_factor": 4, "reach": 0.005, "smoothing": 0.8, "prior_fraction": 0.125}
 
 
 def _env_of(env):
@@ -91,6 +96,8 @@ class LumenMPPI:
         reach: the MO-magnet distance (m, x-y) beyond which the planner adds its reach penalty, in (0, the env's
             lost_distance] (module docstring).
         smoothing: b in [0, 1), the noise's correlation from one frame to the next (0: white noise).
+        prior_fraction: the share of the K samples drawn around ``prior`` (mode 1's P term over the horizon)
+            instead of the nominal, in [0, 0.5] (0: plain MPPI around the nominal).
         seed: of the sampling stream.
         threaded: roll out on the threaded kernel (numba prange) instead of the serial one.
     """
@@ -100,7 +107,8 @@ class LumenMPPI:
     def __init__(self, env, samples: int = DEFAULTS["samples"], horizon: int = DEFAULTS["horizon"],
                  temperature: float = DEFAULTS["temperature"], sigma=DEFAULTS["sigma"],
                  substep_factor: int = DEFAULTS["substep_factor"], reach: float = DEFAULTS["reach"],
-                 smoothing: float = DEFAULTS["smoothing"], seed: int = 0,
+                 smoothing: float = DEFAULTS["smoothing"], prior_fraction: float = DEFAULTS["prior_fraction"],
+                 seed: int = 0,
                  threaded: bool = False):
         self.env, self.core = _env_of(env)
         for name, v, lo in (("samples", samples, 2), ("horizon", horizon, 1), ("substep_factor", substep_factor, 1)):
@@ -151,8 +159,15 @@ class LumenMPPI:
             raise UserInputError(f"LumenMPPI: smoothing = {smoothing!r}: give a correlation in [0, 1) (default "
                                  f"{DEFAULTS['smoothing']}; 0 is white noise)")
         self.smoothing = sm
+        try:
+            pf = float(prior_fraction)
+        except (TypeError, ValueError):
+            pf = float("nan")
+        if not (math.isfinite(pf) and 0.0 <= pf <= 0.5):
+            raise UserInputError(f"LumenMPPI: prior_fraction = {prior_fraction!r}: give a share in [0, 0.5] "
+                                 f"(default {DEFAULTS['prior_fraction']}; 0 samples around the nominal only)")
+        self.prior_fraction = pf
         self.lost_distance = cfg.termination.lost_distance
-        self.goal_tolerance = cfg.task.goal_tolerance
         if substep_factor > c.substeps:
             raise UserInputError(f"LumenMPPI: substep_factor = {substep_factor} exceeds the env's {c.substeps} "
                                  f"substeps per frame: give 1 .. {c.substeps} (default {DEFAULTS['substep_factor']})")
@@ -208,7 +223,7 @@ class LumenMPPI:
         pk, lpk = self.packed[:n], self.lpacked[:n]
         kernel = LP._lumen_parallel if self.threaded else LP._lumen_serial
         T, n_s2, es2 = self.period, c.n_s * c.n_s, rw.error_scale ** 2
-        L, gx, gy = float(c.route_length[0]), float(c.goal[0, 0]), float(c.goal[0, 1])
+        L = float(c.route_length[0])
         prev = np.repeat(c.prev_action[:1], n, axis=0)
         alive = np.ones(n, dtype=bool)
         cost = np.zeros(n)
@@ -234,12 +249,11 @@ class LumenMPPI:
             dist_m = np.hypot(st[:, LP.S_X] - st[:, LP.S_X_M], st[:, LP.S_Y] - st[:, LP.S_Y_M])
             along = d[:, LP.D_ALONG]
             lost = ~finite | (dist_m > self.lost_distance) | ~((along >= 0.0) & (along <= L))
-            success = ~lost & (np.hypot(st[:, LP.S_X] - gx, st[:, LP.S_Y] - gy) <= self.goal_tolerance)
             beyond = np.maximum(0.0, dist_m - self.reach) / rw.error_scale  # the planner-only reach penalty
             step += rw.lost_weight * beyond * beyond
             step = np.where(finite, step, 0.0) + np.where(lost, rw.lost_weight * (c.max_frames - fr), 0.0)
             cost += np.where(alive, step, 0.0)
-            alive &= ~(lost | success)
+            alive &= ~lost
             if not finite.all():
                 st[~finite] = self.start  # keep the batch finite (the kernel indexes by the state's segment)
             prev = a[:, j]
@@ -260,6 +274,18 @@ class LumenMPPI:
         nom[0, :, 2:] = c.command[0, 2:]
         return np.clip(nom / self.range, -1.0, 1.0)
 
+    def prior(self, nominal: np.ndarray) -> np.ndarray:
+        """(H, 4): the proposal of mode 1's P term held over the horizon, the magnet at the reference's next H
+        points plus the MO's current error to the reference (k_p = 1, ``lumen_modes.LumenMode1``), yaw and tilt
+        the nominal's. It proposes what frees an MO held back (a wall, a bend) that the nominal's small noise
+        cannot reach."""
+        c = self.core
+        refs = self._references(int(c.frame[0]), self._lumen())
+        err = refs[0, :2] - c.state[0, [LP.S_X, LP.S_Y]]
+        out = nominal.copy()
+        out[:, :2] = (refs[1:, :2] + err) / self.range[:2]
+        return np.clip(out, -1.0, 1.0)
+
     def plan(self, nominal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """One MPPI update of ``nominal`` (H, 4) from the env's current state: (the new nominal (H, 4), the
         sampled costs (K,))."""
@@ -271,7 +297,12 @@ class LumenMPPI:
             eps[:, j] = b * eps[:, j - 1] + g * w[:, j]
         eps *= self.sigma
         eps[0] = 0.0  # the nominal itself is always one of the samples
-        u = np.clip(nominal[None] + eps, -1.0, 1.0)
+        mean = np.broadcast_to(nominal, (self.K, self.H, 4)).copy()
+        n_prior = int(round(self.prior_fraction * self.K))
+        if n_prior:
+            mean[1:1 + n_prior] = self.prior(nominal)  # sample 1 is the prior itself (eps[1] = 0 below)
+            eps[1] = 0.0
+        u = np.clip(mean + eps, -1.0, 1.0)
         S = self.rollout_costs(u)
         w = np.exp(-(S - S.min()) / self.lam)
         w /= w.sum()
