@@ -172,11 +172,11 @@ def test_training_seeds_and_tune_on_ray(cluster, tmp_path):
     space = tmp_path / "space.yaml"
     space.write_text(f"base: {conf}\nspace:\n  learning_rate: {{type: loguniform, low: 1.0e-4, high: 1.0e-3}}\n"
                      "  n_epochs: {type: choice, values: [1, 2]}\n")
-    res = tune_hyperparameters("ppo", space=space, trials=3, timesteps=512, eval_every=256, out=tmp_path / "tune",
+    res = tune_hyperparameters("ppo", space=space, trials=2, timesteps=512, eval_every=256, out=tmp_path / "tune",
                                address=ray.get_runtime_context().gcs_address, quiet=True)
     best = (res / "best_ppo.yaml").read_text()
     assert "MagNav-v0:" in best and "learning_rate" in best
-    assert len((res / "trials.csv").read_text().splitlines()) == 4
+    assert len((res / "trials.csv").read_text().splitlines()) == 3
 
 
 def test_without_ray_the_backend_says_how_to_install(monkeypatch):

@@ -372,8 +372,8 @@ def reproduce(out: str | None = None, quick: bool = False, resume: bool = False,
         be.shutdown()
 
 
-def _reproduce(out, quick, resume, progress, trials, quiet, _stop_after_chunks, backend, controllers, learned,
-               seed=None) -> Path:
+def _reproduce(out, quick, resume, progress, trials, quiet, _stop_after_chunks, backend, controllers=None,
+               learned=True, seed=None) -> Path:
     from ..fileio import check_resumable, discard_unused_outputs, output_dir, read_output_record, record_output
 
     with discard_unused_outputs():
