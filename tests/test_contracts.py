@@ -147,6 +147,89 @@ def test_sb3_vecenv_options_attributes_and_monitor_contract():
     assert venv.env_is_wrapped(gym.Wrapper) == [False] * 3
 
 
+def test_get_attr_spec_clocks_cost_budget_on_both_batched_envs():
+    """Issue 25 §3.7: what SyncVectorEnv's get_attr gives (the oracle), the native vector env gives too; the SB3
+    env built from a registered id carries its spec and cost budget."""
+    pytest.importorskip("stable_baselines3")
+    from magnav_gym.envs.sb3 import MagNavSB3VecEnv
+    from magnav_gym.params import UserInputError
+
+    sync = gym.vector.SyncVectorEnv([lambda: gym.make("MagNav-LowLoad-v0")] * 2)
+    native = gym.make_vec("MagNav-LowLoad-v0", num_envs=2, vectorization_mode="vector_entry_point")
+    for name in ("clocks", "cost_budget"):
+        assert native.get_attr(name) == sync.get_attr(name), name
+    assert native.get_attr("cost_budget") == (1.0, 1.0)
+    s_spec, n_spec = sync.get_attr("spec")[0], native.get_attr("spec")[0]
+    assert (n_spec.id, n_spec.kwargs, n_spec.max_episode_steps) == (s_spec.id, s_spec.kwargs, s_spec.max_episode_steps)
+    assert native.spec.kwargs["num_envs"] == 2  # the vector env's own spec is unchanged
+    assert gym.make(n_spec).unwrapped.config == sync.envs[0].unwrapped.config  # a sub-env's spec rebuilds it
+    assert MagNavVectorEnv(2).get_attr("spec") == (None, None) and MagNavVectorEnv(2).get_attr("cost_budget") == (None, None)
+
+    over = {"scenario.horizon": 0.5}
+    sb3 = MagNavSB3VecEnv(3, env_id="MagNav-LowLoad-v0", overrides=over)
+    single = gym.make("MagNav-LowLoad-v0", overrides=over)
+    assert sb3.config == single.unwrapped.config
+    assert sb3.get_attr("clocks") == [single.unwrapped.clocks] * 3 and sb3.get_attr("cost_budget") == [1.0] * 3
+    spec = sb3.get_attr("spec", [1])[0]
+    assert spec.id == "MagNav-LowLoad-v0" and gym.make(spec).unwrapped.config == sb3.config
+    plain = MagNavSB3VecEnv(2)
+    assert plain.get_attr("spec") == [None, None] and plain.get_attr("cost_budget") == [None, None]
+    assert plain.env_method("clocks")[0]["substeps"] == single.unwrapped.clocks["substeps"]
+    with pytest.raises(UserInputError, match="not both"):
+        MagNavSB3VecEnv(1, "configs/env/mc.yaml", env_id="MagNav-v0")
+    with pytest.raises(UserInputError, match="not a registered env"):
+        MagNavSB3VecEnv(1, env_id="MagNav-v9")
+    with pytest.raises(UserInputError, match="not a MagNav-v0-family task"):
+        MagNavSB3VecEnv(1, env_id="CartPole-v1")
+
+
+def test_sb3_batched_env_renders_each_env_as_the_single_env_does():
+    pytest.importorskip("stable_baselines3")
+    from magnav_gym.envs.sb3 import MagNavSB3VecEnv
+
+    over = {"scenario.horizon": 0.5}
+    venv = MagNavSB3VecEnv(2, overrides=over, seed=3, render_mode="rgb_array")
+    assert venv.render_mode == "rgb_array" and venv.metadata["render_fps"] == 30
+    singles = [MagNavEnv(overrides=over, render_mode="rgb_array") for _ in range(2)]
+    venv.reset()
+    for i, e in enumerate(singles):
+        e.reset(seed=3 + i)
+    a = np.array([[0.3, 0.5], [-0.2, 0.1]], np.float32)
+    for _ in range(4):
+        venv.step(a)
+        for i, e in enumerate(singles):
+            e.step(a[i])
+    frames = venv.get_images()
+    for f, e in zip(frames, singles):
+        np.testing.assert_array_equal(f, e.render())  # the same plant, the same drawing
+    tiled = venv.render()
+    h, w, _ = frames[0].shape
+    assert tiled.shape == (2 * h, w, 3) and np.array_equal(tiled[h:], frames[1])  # SB3's tile_images
+    assert MagNavSB3VecEnv(1).get_images() == [None]
+
+
+@pytest.mark.slow
+def test_vec_video_recorder_records_the_batched_sb3_env(tmp_path):
+    pytest.importorskip("stable_baselines3")
+    pytest.importorskip("moviepy")
+    imageio = pytest.importorskip("imageio")
+    from stable_baselines3.common.vec_env import VecNormalize, VecVideoRecorder
+
+    from magnav_gym.envs.sb3 import MagNavSB3VecEnv
+
+    venv = VecNormalize(MagNavSB3VecEnv(2, overrides={"scenario.horizon": 0.3}, seed=0, render_mode="rgb_array"))
+    rec = VecVideoRecorder(venv, str(tmp_path), record_video_trigger=lambda step: step == 0, video_length=12,
+                           name_prefix="magnav")
+    rec.reset()
+    for _ in range(14):  # crosses an autoreset (9 frames per episode)
+        rec.step(np.zeros((2, 2), np.float32))
+    rec.close()
+    (video,) = tmp_path.glob("magnav-step-0-to-step-12.mp4")
+    frames = imageio.mimread(video, memtest=False)
+    assert len(frames) >= 12 and frames[0].shape[:2] == (2 * 360, 640)  # SB3 keeps 13; the codec may drop one
+    assert np.abs(frames[0].astype(int) - frames[-1].astype(int)).mean() > 0.1  # the scene moved
+
+
 def test_info_values_are_numpy_scalars():
     env = gym.make("MagNav-v0")
     env.reset(seed=0)

@@ -6,6 +6,13 @@ and ``set_options`` apply to the next ``reset()``. At an episode end ``infos[i][
 as SB3's ``Monitor`` writes it (raw, unnormalised return), so ``env_is_wrapped(Monitor)`` is true and
 ``evaluate_policy`` / ``EvalCallback`` report raw returns even under ``VecNormalize``; ``infos[i]["metrics"]``
 holds the task metrics. Requires the ``rl`` extra.
+
+``MagNavSB3VecEnv(n, env_id="MagNav-LowLoad-v0")`` builds a registered task (its config, with ``overrides``
+etc. on top) and carries its ``spec`` and ``cost_budget``. ``get_attr`` / ``env_method`` give one value per
+env: per-env ``params``, ``perturbation`` and ``reference``; the shared value of everything else (``spec``,
+``clocks``, ``cost_budget``, ``layout``, ``config``, ...). ``render_mode="rgb_array"`` draws every env's frame
+(``get_images``; ``render()`` tiles them, so that SB3's ``VecVideoRecorder`` records the batch): keep N small
+for videos.
 """
 
 from __future__ import annotations
@@ -20,19 +27,51 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 from ..config import EnvConfig, make_config
 from ..params import UserInputError
 from .core import MagNavCore
-from .vector_env import PER_ENV_ATTRS
+from .vector_env import PER_ENV_ATTRS, clocks, cost_budget
+
+
+def _registered(env_id: str, config, profile, scenario, overrides):
+    """The spec of a registered MagNav task and the make_config arguments it stands for (the caller's on top)."""
+    import copy
+
+    import gymnasium as gym
+
+    try:
+        spec = copy.deepcopy(gym.spec(env_id))
+    except gym.error.Error as e:
+        raise UserInputError(f"env_id {env_id!r}: not a registered env ({e}); use one of the MagNav ids, e.g. "
+                             "'MagNav-v0' (magnav_gym.registration.TASKS)") from None
+    unknown = set(spec.kwargs) - {"config", "profile", "scenario", "overrides"}
+    if unknown or not str(spec.entry_point).startswith("magnav_gym.envs.magnav_env"):
+        raise UserInputError(f"env_id {env_id!r} is not a MagNav-v0-family task (entry point {spec.entry_point}); "
+                             "MagNavSB3VecEnv builds those only")
+    if config is not None:
+        raise UserInputError(f"pass env_id ({env_id!r}) or config, not both: the task's config is "
+                             f"{spec.kwargs.get('config')!r}; change it with overrides=")
+    mine = {"profile": profile, "scenario": scenario, "overrides": overrides}
+    spec.kwargs = {**spec.kwargs, **{k: v for k, v in mine.items() if v is not None}}
+    kw = spec.kwargs
+    return spec, (kw.get("config"), kw.get("profile"), kw.get("scenario"), kw.get("overrides"))
 
 
 class MagNavSB3VecEnv(VecEnv):
     def __init__(self, num_envs: int, config: EnvConfig | dict | str | None = None, *,
                  profile: str | None = None, scenario: str | None = None,
-                 overrides: dict[str, Any] | None = None, seed: int | None = None):
+                 overrides: dict[str, Any] | None = None, seed: int | None = None, env_id: str | None = None,
+                 render_mode: str | None = None):
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or not 1 <= num_envs <= 1_000_000:
             raise UserInputError(f"num_envs = {num_envs!r}: an integer in 1..1000000")
+        if render_mode not in (None, "rgb_array"):
+            raise UserInputError(f"render_mode {render_mode!r} is not supported; use 'rgb_array' or None")
+        self.spec = None  # as an env built without gym.make
+        if env_id is not None:
+            self.spec, (config, profile, scenario, overrides) = _registered(env_id, config, profile, scenario,
+                                                                            overrides)
         self.config = make_config(config, profile_name=profile, scenario_name=scenario, overrides=overrides)
         self.core = MagNavCore(self.config, int(num_envs))
-        self.render_mode = None
+        self.render_mode = render_mode
         super().__init__(int(num_envs), self.core.observation_space, self.core.action_space)
+        self.metadata = {"render_modes": ["rgb_array"], "render_fps": round(self.config.plant.sensor.camera_rate)}
         if seed is not None:
             self.seed(seed)
         self._actions = np.zeros((self.num_envs, 2))
@@ -90,6 +129,16 @@ class MagNavSB3VecEnv(VecEnv):
         pass
 
     # --------------------------------------------------------------------------- attribute access
+    @property
+    def clocks(self) -> dict[str, float]:
+        """As ``MagNavEnv.clocks`` (shared by the envs)."""
+        return clocks(self.core)
+
+    @property
+    def cost_budget(self) -> float | None:
+        """The registered task's episode cost budget (``env_id=``), else None."""
+        return cost_budget(self.spec)
+
     def _value(self, name: str):
         for obj in (self, self.core):
             if hasattr(obj, name):
@@ -124,4 +173,19 @@ class MagNavSB3VecEnv(VecEnv):
         return [wrapper_class is Monitor for _ in self._get_indices(indices)]
 
     def get_images(self):
-        return [None for _ in range(self.num_envs)]
+        """Every env's current frame (``MagNavEnv.render``'s drawing) with ``render_mode="rgb_array"``."""
+        if self.render_mode != "rgb_array":
+            return [None for _ in range(self.num_envs)]
+        from ..physics import plant as P
+        from .render import render_frame
+
+        c = self.core
+        frames = []
+        for i in range(self.num_envs):
+            p, s, d = c.params[i], c.state[i], c.diag[i]
+            frames.append(render_frame(x=s[P.S_X], x_m=s[P.S_X_M], theta_m=s[P.S_THETA_M], x_ref=d[P.D_X_REF],
+                                       normal_force=d[P.D_N], force_x=d[P.D_F_MX], force_z=d[P.D_F_MZ],
+                                       n_limit=c.n_limit, force_scale=1e-6 * c.force_scale, radius=p.mo.radius,
+                                       magnet_side=p.magnet.side_z, depth=p.magnet.depth,
+                                       regime=int(d[P.D_REGIME]), t=s[P.S_T]))
+        return frames

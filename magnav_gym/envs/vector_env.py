@@ -18,6 +18,35 @@ from ..params import UserInputError
 from .core import MagNavCore
 
 PER_ENV_ATTRS = ("params", "perturbation", "reference")  # one value per sub-env (rows of the core)
+# arguments of gym.make_vec / the vector entry point that a sub-env's spec (what gym.make builds) does not have
+_VECTOR_KWARGS = ("num_envs", "vectorization_mode", "vector_kwargs", "wrappers", "max_episode_steps",
+                  "autoreset_mode")
+
+
+def sub_env_spec(spec):
+    """The spec of one sub-env, as ``SyncVectorEnv.get_attr("spec")`` gives it: the vector spec without the
+    vector arguments (``None`` for an env built without ``gym.make_vec``, as ``MagNavEnv(...)``)."""
+    if spec is None:
+        return None
+    import copy
+
+    out = copy.deepcopy(spec)
+    out.kwargs = {k: v for k, v in spec.kwargs.items() if k not in _VECTOR_KWARGS}
+    return out
+
+
+def clocks(core: MagNavCore) -> dict[str, float]:
+    """``MagNavEnv.clocks`` of a core: control and camera period, physics substep (s), substeps per step,
+    horizon (s)."""
+    return {"control_period": core.period, "camera_period": core.period, "substep": core.substep,
+            "substeps": core.substeps, "horizon": core.config.scenario.horizon}
+
+
+def cost_budget(spec) -> float | None:
+    """The episode cost budget of a registered task (``registration.COST_BUDGETS``), if it has one."""
+    from ..registration import COST_BUDGETS
+
+    return COST_BUDGETS.get(getattr(spec, "id", None)) if spec is not None else None
 
 
 class MagNavVectorEnv(VectorEnv):
@@ -36,8 +65,11 @@ class MagNavVectorEnv(VectorEnv):
     ``info`` holds the per-step entries of ``MagNavEnv`` as arrays of shape (N,) (with Gymnasium's ``_key``
     masks); ``info["metrics"]`` holds ``metrics.KEYS`` arrays for the envs whose episode ended this step
     (mask ``_metrics``). ``reset`` returns ``info["state"]``; the sampled parameters and references are
-    ``get_attr("perturbation")`` and ``get_attr("reference")``. ``get_attr`` / ``set_attr`` / ``call`` follow ``SyncVectorEnv``: a tuple of one
-    value per sub-env (per-env ``params`` and ``perturbation``; the shared value for everything else).
+    ``get_attr("perturbation")`` and ``get_attr("reference")``. ``get_attr`` / ``set_attr`` / ``call`` follow
+    ``SyncVectorEnv``: a tuple of one value per sub-env (per-env ``params``, ``perturbation`` and ``reference``;
+    the shared value for everything else, e.g. ``clocks``, ``cost_budget``, ``layout``, ``config``);
+    ``get_attr("spec")`` is a sub-env's spec (``gym.make``'s, without the vector arguments), ``.spec`` the
+    vector env's own.
     """
 
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
@@ -144,7 +176,19 @@ class MagNavVectorEnv(VectorEnv):
         return obs, rew, term, trunc, infos
 
     # ------------------------------------------------------------------------------- attributes
+    @property
+    def clocks(self) -> dict[str, float]:
+        """As ``MagNavEnv.clocks`` (shared by the sub-envs)."""
+        return clocks(self.core)
+
+    @property
+    def cost_budget(self) -> float | None:
+        """As ``MagNavEnv.cost_budget``: the registered task's episode cost budget (``gym.make_vec``), else None."""
+        return cost_budget(self.spec)
+
     def _value(self, name: str):
+        if name == "spec":  # a sub-env's spec, as SyncVectorEnv gives it (the vector env's own is .spec)
+            return sub_env_spec(self.spec)
         for obj in (self, self.core):
             if hasattr(obj, name):
                 return getattr(obj, name)
