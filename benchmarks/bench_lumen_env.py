@@ -20,6 +20,10 @@ lumen):
   the replay is the baseline's trajectory: episodes end by success or at the horizon, as a trained policy's
   would). The recording's episode ends are checked against the replay's.
 
+"per CPU-second" divides each figure by the process's CPU time per wall second in that repeat (both threads
+of the threaded plant count): what the loop would do with the CPU it used to itself, a guide on a machine where
+other jobs take most of the two cores (cpu/wall well below 1), not a measured throughput.
+
 HalfCheetah-v5 runs with random actions (its episodes always last 1000 steps). The per-stage profile times one
 batched step of the 1024-env vector env on the mode-1 stream, split into the plant kernel
 (``lumen_plant.advance``), the feature kernel (``LumenObserver.compute``), the resets, the rest of
@@ -146,8 +150,9 @@ def record_mode1_vec(env_id: str, steps: int, seed: int):
 
 
 def vec_bench(key: str, env_id: str, stream: str, steps: int, seed: int = 0):
-    """The native vector env at N_VEC envs on the random or the recorded mode-1 stream (steps of it, cycled;
-    the mode-1 stream restarts with reset(seed) when it wraps, counted in the time)."""
+    """The native vector env at N_VEC envs on the random or the recorded mode-1 stream (steps of it, cycled).
+    The mode-1 stream restarts with reset(seed) of all N_VEC envs when it wraps; that reset is not timed (the
+    steady state of training has the autoresets only, which are timed)."""
     if stream == "mode1":
         acts, ends = record_mode1_vec(env_id, steps, seed)
     else:
@@ -161,18 +166,21 @@ def vec_bench(key: str, env_id: str, stream: str, steps: int, seed: int = 0):
         step, a = venv.step, acts
         i0 = state["i"]
         done = mismatch = 0
+        untimed = 0.0
         t0 = time.perf_counter()
         for j in range(i0, i0 + n):
             i = j % steps
-            if i == 0 and j > 0 and ends is not None:
+            if i == 0 and j > 0 and ends is not None:  # restart the recording: not timed (see vec_bench)
+                t1 = time.perf_counter()
                 venv.reset(seed=seed)
+                untimed += time.perf_counter() - t1
                 state["resets"] += 1
             _, _, te, tr, _ = step(a[i])
             d = te | tr
             done += int(np.count_nonzero(d))
             if ends is not None:
                 mismatch += int(np.count_nonzero(d != ends[i]))
-        elapsed = time.perf_counter() - t0
+        elapsed = time.perf_counter() - t0 - untimed
         state["i"] = (i0 + n) % steps
         state["done"] += done
         state["mismatch"] += mismatch
@@ -187,54 +195,65 @@ def vec_bench(key: str, env_id: str, stream: str, steps: int, seed: int = 0):
 
 # ------------------------------------------------------------------------------------------------ stages
 class _Timer:
-    def __init__(self):
+    def __init__(self, gate=None):
         self.t = 0.0
         self.calls = 0
+        self.active = False  # set while the wrapped call runs
+        self.gate = gate  # count only calls made while this timer is active
 
     def wrap(self, fn):
         def timed(*a, **k):
+            if self.gate is not None and not self.gate.active:
+                return fn(*a, **k)
             t0 = time.perf_counter()
+            self.active = True
             try:
                 return fn(*a, **k)
             finally:
+                self.active = False
                 self.t += time.perf_counter() - t0
                 self.calls += 1
         return timed
 
 
-def stage_profile(venv, acts, ends, seed: int, steps: int) -> dict[str, float]:
-    """ms per vector step of each stage over ``steps`` steps of the recorded stream from reset(seed)."""
+def stage_profile(venv, acts, seed: int, steps: int) -> dict[str, float]:
+    """ms per vector step of each stage over ``steps`` steps of the recorded stream from reset(seed) (wall
+    time; "_cpu_per_wall" the process's CPU time over them per wall second)."""
     from magnav_gym.envs import lumen_core as LC
 
     core = venv.unwrapped.core if hasattr(venv, "unwrapped") else venv.core
-    timers = {k: _Timer() for k in ("plant", "features", "resets", "core")}
-    orig_adv, orig_obs = LC.LP.advance, core.observer.compute
-    orig_reset, orig_step = core.reset_env, core.step
+    step_t = _Timer()
+    timers = {"core": step_t, "plant": _Timer(step_t), "features": _Timer(step_t), "resets": _Timer()}
+    obs = core.observer
+    # the feature kernel as the core calls it in a step (compute_unchecked since this task; compute before)
+    feat_name = "compute_unchecked" if hasattr(obs, "compute_unchecked") else "compute"
+    orig_adv = LC.LP.advance
     LC.LP.advance = timers["plant"].wrap(orig_adv)
-    core.observer.compute = timers["features"].wrap(orig_obs)
-    core.reset_env = timers["resets"].wrap(orig_reset)
-    core.step = timers["core"].wrap(orig_step)
+    setattr(obs, feat_name, timers["features"].wrap(getattr(obs, feat_name)))
+    core.reset_env = timers["resets"].wrap(core.reset_env)
+    core.step = step_t.wrap(core.step)
     try:
         venv.reset(seed=seed)
         for t in timers.values():
             t.t, t.calls = 0.0, 0
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for i in range(steps):
             venv.step(acts[i % len(acts)])
-        total = time.perf_counter() - t0
+        total, cpu = time.perf_counter() - t0, time.process_time() - c0
     finally:
         LC.LP.advance = orig_adv
-        del core.observer.compute, core.reset_env, core.step  # back to the class's methods
-    assert core.step == orig_step and core.observer.compute == orig_obs
+        delattr(obs, feat_name)  # back to the class's methods
+        del core.reset_env, core.step
     ms = {k: 1e3 * t.t / steps for k, t in timers.items()}
-    # the features of the reset envs run inside reset_env (counted there), the others inside core.step
     out = {"plant kernel (lumen_plant.advance)": ms["plant"],
-           "feature kernel (LumenObserver.compute, stepped envs)": ms["features"],
-           "resets (LumenCore.reset_env: lumen draw, arrays, first observation)": ms["resets"],
-           "LumenCore.step bookkeeping (numpy)": ms["core"] - ms["plant"] - ms["features"],
-           "vector env layer (autoreset, infos)": 1e3 * total / steps - ms["core"] - ms["resets"],
+           "feature kernel (path-frame block of the stepped envs)": ms["features"],
+           "rest of LumenCore.step (actions, references, camera, rewards, flags, infos)":
+               ms["core"] - ms["plant"] - ms["features"],
+           "resets (LumenCore.reset_env: lumen draw, kernel arrays, first observation)": ms["resets"],
+           "vector env layer (autoreset masks, infos)": 1e3 * total / steps - ms["core"] - ms["resets"],
            "total": 1e3 * total / steps}
     out["_reset_calls_per_step"] = timers["resets"].calls / steps
+    out["_cpu_per_wall"] = cpu / total
     return out
 
 
@@ -296,12 +315,13 @@ def main(argv: list[str] | None = None) -> int:
             print(f"  {b.what}: {v:,.0f} {b.unit} (cpu/wall {b.cpu_per_wall[-1]:.2f})", flush=True)
     load_after = load_average()
     acts, ends = vec_mode1.stream  # type: ignore[attr-defined]
-    prof = stage_profile(v2, acts, ends, 0, min(len(acts), 40 if quick else 300))
+    prof = stage_profile(v2, acts, 0, min(len(acts), 40 if quick else 300))
 
     cheetah = by_key["cheetah"].results
     print(f"\n## MagNav-Lumen speed ({'quick' if quick else 'full'} run, {repeats} interleaved repeats, median)\n")
-    print("| what | figure | min-max | x HalfCheetah-v5 (median, min-max per round) | target | verdict | notes |")
-    print("|---|---:|---|---|---|---|---|")
+    print("| what | figure | min-max | x HalfCheetah-v5 (median, min-max per round) | per CPU-second | target | "
+          "verdict | notes |")
+    print("|---|---:|---|---|---:|---|---|---|")
     for b in benches:
         med, lo, hi = summary(b.results)
         ratio = [x / y for x, y in zip(b.results, cheetah)]
@@ -323,10 +343,12 @@ def main(argv: list[str] | None = None) -> int:
         if "mismatch" in st:
             notes.append(f"replay mismatches {st['mismatch']}")
         notes.append(f"cpu/wall {statistics.median(b.cpu_per_wall):.2f}")
+        per_cpu = statistics.median(v / c for v, c in zip(b.results, b.cpu_per_wall))
         print(f"| {b.what} | {med:,.0f} {b.unit} | {lo:,.0f}-{hi:,.0f} | {rmed:.2f} ({rlo:.2f}-{rhi:.2f}) | "
-              f"{target} | {verdict} | {'; '.join(notes)} |")
-    print(f"\nOne batched step of the {N_VEC}-env vector env (mode-1 stream, {IDS[0]}), by stage "
-          f"({prof['_reset_calls_per_step']:.2f} resets per step):\n")
+              f"{per_cpu:,.0f} | {target} | {verdict} | {'; '.join(notes)} |")
+    print(f"\nOne batched step of the {N_VEC}-env vector env (mode-1 stream, {IDS[0]}, its first "
+          f"{min(len(acts), 40 if quick else 300)} frames), by stage ({prof['_reset_calls_per_step']:.2f} resets per "
+          f"step; cpu/wall {prof['_cpu_per_wall']:.2f}):\n")
     print("| stage | ms per step | share |")
     print("|---|---:|---:|")
     for k, v in prof.items():
