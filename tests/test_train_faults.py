@@ -131,6 +131,6 @@ def test_unwritable_out_fails_before_training(conf, tmp_path):
     f.write_text("x")
     from magnav_gym.fileio import OutputError
 
-    with pytest.raises(OutputError, match="cannot write"):
+    with pytest.raises(OutputError, match="is a file, not a folder"):
         T.train("ppo", config=conf, out=f / "run", env_overrides=SHORT, progress=False, quiet=True, timesteps=128)
     assert f.read_text() == "x"  # nothing written where it could not go
