@@ -362,6 +362,10 @@ def _dispatch(args) -> None:
         else:
             from magnav_gym.experiments.execution import make_backend
 
+            most = C.SPEC_INT_MAX["bootstrap"]
+            if args.bootstrap is not None and args.bootstrap > most:
+                raise UserInputError(f"--bootstrap {args.bootstrap}: at most {most} replicates (each is a full refit; "
+                                     "20-200 give a 95 % interval)")
             be = make_backend(args.backend, args.address)
             try:
                 C.calibrate(C.find_spec(args.spec), out=args.out, bootstrap_replicates=args.bootstrap, backend=be,

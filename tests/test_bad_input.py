@@ -362,3 +362,19 @@ def test_a_negative_seed_is_refused_for_every_command(argv, tmp_path, capsys, mo
     monkeypatch.chdir(tmp_path)
     _one_line(capsys, [*argv, "--seed", "-5"], "--seed -5: a non-negative integer")
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("extra, argv, match", [
+    ("popsize: 1000000000\n", [], "popsize = 1000000000: at most 1000"),  # DE would allocate 1e9 x n candidates
+    ("bootstrap: 1000000000\n", [], "bootstrap = 1000000000: at most 1000"),
+    ("maxiter: 100000000\n", [], "maxiter = 100000000: at most 10000"),
+    ("", ["--bootstrap", "1000000000"], "--bootstrap 1000000000: at most 1000 replicates"),  # ran for ever
+])
+def test_calibrate_bounds_the_work_a_spec_may_ask_for(extra, argv, match, tmp_path, capsys, monkeypatch):
+    from magnav_gym.experiments.calibrate import example_spec
+
+    monkeypatch.chdir(tmp_path)
+    spec = _calibration_spec(tmp_path, example_spec().parent / "example_log.csv")
+    spec.write_text(spec.read_text().replace("popsize: 10\nmaxiter: 30\n", "") + extra)
+    _one_line(capsys, ["calibrate", str(spec), "--out", "cal", *argv], match)
+    assert not (tmp_path / "cal").exists()

@@ -237,6 +237,13 @@ def find_spec(name: str | Path) -> Path:
     raise FileNotFoundError(f"calibration spec {str(p)!r} not found (the shipped example: {example_spec()})")
 
 
+# What a spec may ask the fit to do: a DE population is popsize x (free parameters) replays of the whole log
+# per generation, and each bootstrap replicate or polish start is a fit of its own (the example's fit: ~1 min).
+SPEC_INT_MAX = {"popsize": 1000, "maxiter": 10_000, "polish_starts": 1000, "bootstrap": 1000}
+SPEC_INT_WHY = {"popsize": "the DE replays popsize x free parameters plants per generation",
+                "bootstrap": "each replicate is a full refit; 20-200 give a 95 % interval"}
+
+
 def load_spec(path: str | Path) -> CalibrationSpec:
     """A calibration spec (YAML), strictly checked: unknown keys, bounds and parameter names."""
     p = Path(path)
@@ -288,6 +295,9 @@ def load_spec(path: str | Path) -> CalibrationSpec:
         v = raw.get(k, getattr(CalibrationSpec, k))
         if not isinstance(v, int) or isinstance(v, bool) or v < lo:
             raise ConfigError(f"{p}: {k} = {v!r}: an integer >= {lo}")
+        if v > SPEC_INT_MAX.get(k, v):
+            raise ConfigError(f"{p}: {k} = {v!r}: at most {SPEC_INT_MAX[k]}"
+                              + (f" ({SPEC_INT_WHY[k]})" if k in SPEC_INT_WHY else ""))
         ints[k] = v
     if ints["bootstrap"] == 1:
         raise ConfigError(f"{p}: bootstrap = 1: 0 (no bootstrap) or at least 2 replicates (20 or more for a 95 % "
