@@ -126,4 +126,22 @@ def test_mppi_tracks_a_short_straight_lumen_better_than_mode1():
     mppi = run_episodes(env, LumenMPPI(env, samples=32, horizon=6), 1, seed=0)[0]
     mode1 = run_episodes(env, LumenMode1(env), 1, seed=0)[0]
     assert mppi["success"] == 1.0 and not mppi["lost"]
-    assert mppi["Er"] < 0.8 * mode1["Er"] and mppi["Er"] < 1e-3, (mppi["Er"], mode1["Er"])
+    assert mppi["Er"] < 0.5 * mode1["Er"] and mppi["Er"] < 1e-3, (mppi["Er"], mode1["Er"])  # 0.33 vs 1.96 mm
+
+
+def test_results_table_keeps_common_seeds(tmp_path, capsys):
+    import json
+
+    from magnav_gym.controllers.lumen_mppi import main
+
+    base = {"Er": 1e-3, "ErMax": 2e-3, "cross_rms": 1e-4, "NMax": 2e-6, "N_rms": 1.5e-6, "N_side_max": 0.0,
+            "success": 1.0, "lost": False, "ms_per_step": 10.0, "cpu_ms_per_step": 5.0}
+    rows = [{**base, "id": "A", "controller": "mppi", "seed": s} for s in (0, 1)]
+    rows += [{**base, "id": "A", "controller": "mode1", "seed": s, "Er": 3e-3} for s in (0, 1, 2)]
+    f = tmp_path / "r.jsonl"
+    f.write_text("".join(json.dumps(r) + "\n" for r in rows))
+    main(["--table", str(f), "--same-seeds"])
+    out = capsys.readouterr().out
+    assert "| A | mode1 | 2 | 2 | 0 | 3.000 |" in out and "| A | mppi | 2 | 2 | 0 | 1.000 |" in out
+    main(["--table", str(f)])
+    assert "| A | mode1 | 3 |" in capsys.readouterr().out

@@ -373,16 +373,17 @@ def summary_table(rows: list[dict]) -> str:
     groups: dict = {}
     for r in rows:
         groups.setdefault((r["id"], r["controller"]), []).append(r)
-    out = ["| id | controller | trials | success | lost | Er mm | ErMax mm | cross mm | NMax uN | N_side_max uN | "
-           "wall ms/step (min-max) | cpu ms/step |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    for (env_id, ctl), g in groups.items():
-        m = {k: float(np.mean([r[k] for r in g])) for k in ("Er", "ErMax", "cross_rms", "NMax", "N_side_max",
-                                                           "ms_per_step", "cpu_ms_per_step")}
+    out = ["| id | controller | trials | success | lost | Er mm | ErMax mm | cross mm | NMax uN | N_rms uN | "
+           "N_side_max uN | wall ms/step (min-max) | cpu ms/step |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for (env_id, ctl), g in sorted(groups.items(), key=lambda kv: (kv[0][0], kv[0][1])):
+        m = {k: float(np.mean([r[k] for r in g])) for k in ("Er", "ErMax", "cross_rms", "NMax", "N_rms",
+                                                           "N_side_max", "ms_per_step", "cpu_ms_per_step")}
         ms = [r["ms_per_step"] for r in g]
         out.append(f"| {env_id} | {ctl} | {len(g)} | {sum(r['success'] for r in g):.0f} | "
                    f"{sum(r['lost'] for r in g)} | {m['Er'] * 1e3:.3f} | {m['ErMax'] * 1e3:.3f} | "
-                   f"{m['cross_rms'] * 1e3:.3f} | {m['NMax'] * 1e6:.3f} | {m['N_side_max'] * 1e6:.3f} | "
-                   f"{m['ms_per_step']:.1f} ({min(ms):.1f}-{max(ms):.1f}) | {m['cpu_ms_per_step']:.1f} |")
+                   f"{m['cross_rms'] * 1e3:.3f} | {m['NMax'] * 1e6:.3f} | {m['N_rms'] * 1e6:.3f} | "
+                   f"{m['N_side_max'] * 1e6:.3f} | {m['ms_per_step']:.1f} ({min(ms):.1f}-{max(ms):.1f}) | "
+                   f"{m['cpu_ms_per_step']:.2f} |")
     return "\n".join(out)
 
 
@@ -406,9 +407,17 @@ def main(argv=None) -> int:
     ap.add_argument("--horizon", type=int, default=DEFAULTS["horizon"])
     ap.add_argument("--out", help="append one JSON line per episode to this file")
     ap.add_argument("--table", nargs="+", metavar="FILE", help="print the summary of earlier --out files and stop")
+    ap.add_argument("--same-seeds", action="store_true",
+                    help="with --table: keep only the (id, seed) episodes that every controller in the files ran")
     a = ap.parse_args(argv)
     if a.table:
         rows = [json.loads(line) for f in a.table for line in open(f) if line.strip()]
+        if a.same_seeds:
+            have: dict = {}
+            for r in rows:
+                have.setdefault((r["id"], r["seed"]), set()).add(r["controller"])
+            every = {r["controller"] for r in rows}
+            rows = [r for r in rows if have[(r["id"], r["seed"])] == every]
         print(summary_table(rows))
         return 0
     if a.episodes < 1:
