@@ -509,3 +509,27 @@ def test_tune_refuses_a_base_that_is_not_a_recipe(tmp_path, monkeypatch):
     with pytest.raises(ConfigError, match="no 'MagNav-v0' mapping of hyperparameters"):
         tune_hyperparameters("ppo", space=tmp_path / "space.yaml", trials=1, timesteps=20_000, eval_every=10_000,
                              out=tmp_path / "t", quiet=True)
+
+
+@pytest.mark.parametrize("blob, match", [
+    (b"\xff\xfe" + "config: {}\n".encode("utf-16-le"), "run.yaml: not UTF-8 text (a UTF-16 file)"),  # was UnicodeDecodeError
+    (b"- 1\n- 2\n", "run.yaml: holds no 'config' mapping"),  # was AttributeError: 'list' has no 'get'
+])
+def test_an_unreadable_training_record_is_named(blob, match, tmp_path, capsys):
+    run = _policy_copy(tmp_path / "p", drop=("env.yaml",))
+    (run / "run.yaml").write_bytes(blob)
+    _evaluate_one_line(capsys, run, tmp_path, match)
+
+
+@pytest.mark.parametrize("recipe, match", [
+    ("{not json", "recipe.json: not readable JSON"),
+    ('{"seeds": 3}', "'seeds' must be a non-empty list of training seeds"),  # was TypeError: 'int' not iterable
+    ('[0, 1]', "'seeds' must be a non-empty list"),
+])
+def test_benchmark_refuses_a_malformed_recipe_file(recipe, match, tmp_path):
+    from magnav_gym.experiments.benchmark import recipe_seeds
+
+    (tmp_path / "r").mkdir()
+    (tmp_path / "r" / "recipe.json").write_text(recipe)
+    with pytest.raises(ConfigError, match=match):
+        recipe_seeds("r", tmp_path / "r")

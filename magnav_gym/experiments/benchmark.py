@@ -193,20 +193,25 @@ def _sha1(path: Path) -> str:
 def learned_interface(model_path: Path) -> EnvConfig:
     """The env a learned policy was trained in: ``env.yaml`` beside the model (an env config), else the
     resolved config of its ``run.yaml``."""
-    import yaml
+    from ..config import read_yaml
 
     folder = Path(model_path).parent
     if (folder / "env.yaml").is_file():
         return make_config(folder / "env.yaml")
     if (folder / "run.yaml").is_file():
-        rec = yaml.safe_load((folder / "run.yaml").read_text()) or {}
-        if isinstance(rec.get("config"), dict):
+        rec = read_yaml(folder / "run.yaml") or {}  # checked: UTF-8, size, aliases
+        if isinstance(rec, dict) and isinstance(rec.get("config"), dict):
             return make_config(rec["config"])
     zoo = folder / Path(model_path).stem / "config.yml"  # an rl_zoo3 run: its hyperparameters' env_kwargs
     if zoo.is_file():
         kw = _zoo_hyperparams(zoo).get("env_kwargs") or {}
+        if not isinstance(kw, dict):
+            raise ConfigError(f"{zoo}: env_kwargs = {kw!r}: a mapping (config, profile, scenario, overrides)")
         return make_config(kw.get("config"), profile_name=kw.get("profile"), scenario_name=kw.get("scenario"),
                            overrides=kw.get("overrides"))
+    if (folder / "run.yaml").is_file():
+        raise ConfigError(f"{folder / 'run.yaml'}: holds no 'config' mapping (the env the policy was trained in); copy "
+                          "back the run.yaml that `magnav train` wrote beside the model, or put its env.yaml there")
     raise FileNotFoundError(f"{folder}: no env.yaml or run.yaml beside {Path(model_path).name}: the env the "
                             "policy was trained in is unknown; put the env.yaml it was trained with beside it (magnav evaluate "
                             "also takes it as --config)")
