@@ -145,3 +145,13 @@ def test_results_table_keeps_common_seeds(tmp_path, capsys):
     assert "| A | mode1 | 2 | 2 | 0 | 3.000 |" in out and "| A | mppi | 2 | 2 | 0 | 1.000 |" in out
     main(["--table", str(f)])
     assert "| A | mode1 | 3 |" in capsys.readouterr().out
+
+
+@pytest.mark.slow  # the threaded kernel's first call starts its thread pool (~3 s on the loaded VM)
+def test_threaded_rollouts_equal_the_serial_ones(arc_env):
+    arc_env.reset(seed=4)
+    ser = LumenMPPI(arc_env, samples=8, horizon=3, seed=1)
+    thr = LumenMPPI(arc_env, samples=8, horizon=3, seed=1, threaded=True)
+    seqs = np.clip(ser.initial_state()[0][None] + 0.05 * np.random.default_rng(2).standard_normal((8, 3, 4)), -1, 1)
+    a, b = ser.rollout_costs(seqs), thr.rollout_costs(seqs)
+    assert np.all(np.isfinite(a)) and np.allclose(a, b, rtol=1e-12, atol=0)

@@ -25,7 +25,7 @@ information-theoretic form of MPPI). Every control step it
    its 1 mm error scale); the env loses the MO only at 20 mm. Without it the
    planner trades tracking for load the way the reward invites (pulling the magnet off the MO lowers the floor
    load N far more than the 1-2 mm of error costs, the side wall taking the lateral load: measured on
-   MagNav-Lumen-SBend-v0, the offset grew to 15 mm) and a 10-frame horizon sees the loss too late,
+   MagNav-Lumen-SBend-v0 seeds 0 and 1, the offset grew to 14-16 mm) and a 10-frame horizon sees the loss too late,
 5. weights them w_k = exp(-(S_k - min S) / lambda) / sum, sets u_nom <- sum_k w_k u_k and applies its first
    action; the nominal is then shifted by one frame (warm start), its new last frame the old last one moved by
    the reference point's displacement over that frame (x, y; yaw and tilt held).
