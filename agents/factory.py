@@ -137,6 +137,8 @@ def load_normalization(path: str | Path, n_obs: int | None = None) -> tuple[_Sta
     p = Path(path)
     fix = "restore the vecnormalize.json that `magnav train` wrote with this model (or train it again)"
     try:
+        if p.stat().st_size > MAX_STATS_BYTES:
+            raise UserInputError(f"{p.stat().st_size} bytes, more than the {MAX_STATS_BYTES} statistics may have")
         d = json.loads(p.read_text(encoding="utf-8"))
         if not isinstance(d, dict):
             raise UserInputError(f"a JSON {type(d).__name__}, not an object")
@@ -219,6 +221,47 @@ def _own_policy_class(record: dict):
 MAX_DATA_BYTES = 16 * 2**20
 MAX_WEIGHTS_BYTES = 2**30
 MAX_LAYERS, MAX_WIDTH, MAX_HEADS = 64, 2**16, 4096
+# Opening a zip reads its whole directory, one record per entry: an SB3 model has 6 entries, so more are refused
+# from the end record, before the directory is read. Its policy.pth is itself a torch zip (~20 entries, one per
+# tensor): the sizes its entries declare are summed and bounded before torch inflates them.
+MAX_ZIP_ENTRIES = 64
+MAX_STATS_BYTES = 16 * 2**20  # a vecnormalize.json (the project's: ~1 kB)
+
+
+def _zip_entries(path: Path) -> int | None:
+    """The entry count of a zip file's end-of-central-directory record (None: no record, or a ZIP64 one)."""
+    with open(path, "rb") as fh:
+        fh.seek(0, 2)
+        fh.seek(max(0, fh.tell() - 22 - 65535))  # the record (22 bytes) and its comment (< 64 kB) end the file
+        return _zip_entries_of_bytes(fh.read())
+
+
+def _check_torch_zip(path: Path, weights: bytes) -> None:
+    """policy.pth is a torch zip whose entries together inflate to at most ``MAX_WEIGHTS_BYTES``."""
+    import io
+    import zipfile
+
+    try:
+        if _zip_entries_of_bytes(weights) is None:  # < 65535 entries (a ZIP64 directory could list billions)
+            raise zipfile.BadZipFile("no zip end record, or a ZIP64 one")
+        total = sum(i.file_size for i in zipfile.ZipFile(io.BytesIO(weights)).infolist())
+    except zipfile.BadZipFile as exc:
+        raise UserInputError(f"{path}: its policy.pth is not a torch weights file ({exc}); the file is damaged") \
+            from None
+    if total > MAX_WEIGHTS_BYTES:
+        raise UserInputError(f"{path}: its policy.pth declares {total} bytes of tensors (at most {MAX_WEIGHTS_BYTES} "
+                             "for a policy of this project); not loaded")
+
+
+def _zip_entries_of_bytes(blob: bytes) -> int | None:
+    """The entry count of the end record within the last 64 kB of ``blob`` (None: none, or ZIP64)."""
+    import struct
+
+    at = blob.rfind(b"PK\x05\x06", max(0, len(blob) - 22 - 65535))
+    if at < 0 or len(blob) < at + 22:
+        return None
+    entries = struct.unpack("<H", blob[at + 10: at + 12])[0]
+    return None if entries == 0xFFFF else entries
 
 
 def _layer_lists(net_arch) -> dict[str, list]:
@@ -274,6 +317,10 @@ class WeightsPolicy:
 
         path = Path(zip_path)
         try:
+            entries = _zip_entries(path)
+            if entries is None or entries > MAX_ZIP_ENTRIES:
+                raise zipfile.BadZipFile(f"{'no zip end record' if entries is None else f'{entries} entries'}; an "
+                                         f"SB3 model has 6, at most {MAX_ZIP_ENTRIES} are read")
             with zipfile.ZipFile(path) as zf:
                 for name, most in (("data", MAX_DATA_BYTES), ("policy.pth", MAX_WEIGHTS_BYTES)):
                     if zf.getinfo(name).file_size > most:  # checked before anything is inflated
@@ -319,6 +366,7 @@ class WeightsPolicy:
             kwargs = {**kwargs, "use_sde": bool(data.get("use_sde", False))}
         import pickle
 
+        _check_torch_zip(path, weights)
         try:
             state = torch.load(io.BytesIO(weights), map_location="cpu", weights_only=True)  # no pickled object
         except pickle.UnpicklingError as exc:

@@ -453,7 +453,7 @@ def test_weights_that_are_not_finite_float_tensors_are_refused(tmp_path):
         with pytest.raises(UserInputError, match=f"its weight '{name}' {match}"):
             load_agent(run / "model.zip")
     _rewrite_zip_member(SHIPPED / "model.zip", run / "model.zip", "policy.pth", b"not a torch file" * 8)
-    with pytest.raises(UserInputError, match="its policy.pth is not readable weights"):
+    with pytest.raises(UserInputError, match="its policy.pth is not a torch weights file"):
         load_agent(run / "model.zip")
     _rewrite_zip_member(SHIPPED / "model.zip", run / "model.zip", "data", b"[1, 2]")
     with pytest.raises(UserInputError, match="not a readable Stable-Baselines3 model .*JSON list"):
@@ -533,3 +533,33 @@ def test_benchmark_refuses_a_malformed_recipe_file(recipe, match, tmp_path):
     (tmp_path / "r" / "recipe.json").write_text(recipe)
     with pytest.raises(ConfigError, match=match):
         recipe_seeds("r", tmp_path / "r")
+
+
+def test_a_model_zip_cannot_make_the_loader_read_a_huge_directory_or_inflate_huge_tensors(tmp_path, monkeypatch):
+    import io
+
+    import magnav_agents.factory as F
+
+    run = _policy_copy(tmp_path / "p")
+    with zipfile.ZipFile(run / "model.zip", "a") as zf:  # 100 extra entries: the directory is not read
+        for k in range(100):
+            zf.writestr(f"pad{k}", b"")
+    with pytest.raises(UserInputError, match="106 entries; an SB3 model has 6, at most 64 are read"):
+        load_agent(run / "model.zip")
+    inner = io.BytesIO()  # a policy.pth of a few kB whose one tensor record inflates to 4 MB
+    with zipfile.ZipFile(inner, "w", zipfile.ZIP_DEFLATED) as zf:
+        zf.writestr("archive/data/0", b"\0" * 2**22)
+    _rewrite_zip_member(SHIPPED / "model.zip", run / "model.zip", "policy.pth", inner.getvalue())
+    monkeypatch.setattr(F, "MAX_WEIGHTS_BYTES", 2**21)
+    with pytest.raises(UserInputError, match=r"policy.pth declares 4194304 bytes of tensors \(at most 2097152"):
+        load_agent(run / "model.zip")
+
+
+def test_statistics_files_are_bounded_in_size(tmp_path, monkeypatch):
+    import magnav_agents.factory as F
+
+    run = _policy_copy(tmp_path / "p")
+    load_agent(run / "model.zip")
+    monkeypatch.setattr(F, "MAX_STATS_BYTES", 100)
+    with pytest.raises(UserInputError, match="bytes, more than the 100 statistics may have"):
+        load_agent(run / "model.zip")
