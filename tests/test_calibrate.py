@@ -249,6 +249,13 @@ def test_the_profile_verdict_is_not_identifiable_for_a_flat_or_jagged_profile_an
     one_side = C.profile_summary(v, np.where(v > 0.5, 100.0 * (v - 0.5) ** 2, 0.0), 0.2)
     assert one_side["rises_upper"] and not one_side["rises_lower"] and C.profile_verdict(one_side, 0.2) == "no"
     assert one_side["interval"][0] == 0.0 and 0.5 < one_side["interval"][1] < 0.75
+    # past 3.84 on both sides but only to a plateau of 10 on one (below the decisive 16): not identifiable
+    plateau = C.profile_summary(v, np.minimum(100.0 * (v - 0.5) ** 2, np.where(v > 0.5, 10.0, np.inf)), 0.5)
+    assert plateau["rises_lower"] and not plateau["rises_upper"] and C.profile_verdict(plateau, 0.5) == "no"
+    # a fit outside its own profile's interval (the profile found a lower chi2 elsewhere) is not identified
+    away = C.profile_summary(v, 100.0 * (v - 0.5) ** 2, 0.8)
+    assert away["rises_lower"] and away["rises_upper"] and not away["contains_fit"]
+    assert C.profile_verdict(away, 0.8) == "no"
 
 
 def test_the_latency_profile_reoptimises_and_uses_the_same_threshold():
@@ -256,16 +263,21 @@ def test_the_latency_profile_reoptimises_and_uses_the_same_threshold():
     lo, hi = np.array([-5.0, -5.0, 0.0]), np.array([5.0, 5.0, 1.0])
     x = np.array([ab[0] + 0.5, ab[1], 0.3])  # far from a's optimum: only re-optimisation finds each latency's chi2
 
-    def at(L):  # latency L adds L^2 to every chi2 but L = 2's (+2.0 at L = 3: within the threshold)
-        return lambda X: np.concatenate([rfun(X), np.full((len(np.atleast_2d(X)), 1),
-                                                          {0: 3.0, 1: 2.5, 2: 0.0, 3: np.sqrt(2.0)}[L])], axis=1)
+    def at(extra):  # latency L adds extra[L]^2 to every chi2
+        return lambda L: lambda X: np.concatenate([rfun(X), np.full((len(np.atleast_2d(X)), 1), extra[L])], axis=1)
 
-    prof = C.latency_profile(at, x, range(4), lo, hi, lower_is_physical=True)
+    near = at({0: 3.0, 1: 2.5, 2: 0.0, 3: np.sqrt(2.0)})  # L = 3 within 3.84 of L = 2
+    prof = C.latency_profile(near, x, range(4), lo, hi, lower_is_physical=True)
     assert prof["best"] == 2 and prof["interval"] == [2, 3] and prof["identified"] == "no"
-    direct = [float(np.sum(at(L)(x[None]) ** 2)) for L in range(4)]
+    direct = [float(np.sum(near(L)(x[None]) ** 2)) for L in range(4)]
     assert all(p < d - 10.0 for p, d in zip(prof["chi2"], direct))  # re-optimised, not read at the start point
-    prof2 = C.latency_profile(at, x, range(3), lo, hi, lower_is_physical=True)
+    clear = at({0: 5.0, 1: 4.5, 2: 0.0, 3: 4.5})  # every other latency +20 or more
+    assert C.latency_profile(clear, x, range(4), lo, hi, lower_is_physical=True)["identified"] == "yes"
+    prof2 = C.latency_profile(clear, x, range(3), lo, hi, lower_is_physical=True)
     assert prof2["interval"] == [2, 2] and prof2["identified"] == "no"  # best at the range's upper end
+    low = at({0: 0.0, 1: 5.0, 2: 6.0})  # best 0 at a lower bound of 0: nothing below it to rise to
+    assert C.latency_profile(low, x, range(3), lo, hi, lower_is_physical=True)["identified"] == "yes"
+    assert C.latency_profile(low, x, range(3), lo, hi, lower_is_physical=False)["identified"] == "no"
 
 
 def test_the_pattern_polish_never_raises_chi2_and_steps_off_a_jag():

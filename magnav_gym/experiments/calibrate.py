@@ -42,15 +42,20 @@ line where that starts lower), each point at its best latency. The residuals of 
 max(stated noise level, the fit's residual RMS) per channel, so a log noisier than the spec says cannot
 sharpen them. The 95 % interval is where the profile stays within ``PROFILE_DCHI2`` = 3.84 (chi2(1)'s 95 %
 quantile, Wilks) of its minimum, the hull of every such point; the reported std is its width / 3.92. A
-parameter whose profile does not rise by 3.84 on both sides within its bounds is **not identifiable**
-(no finite std), whatever the Jacobian says; otherwise its profile std relative to the value gives
-"yes" (< ``IDENTIFIED_REL``) or "weakly" (< ``UNIDENTIFIED_REL``). The Jacobian's sandwich covariance
+parameter whose profile does not rise on both sides within its bounds is **not identifiable** (no finite
+std), whatever the Jacobian says: a side rises when the profile crosses 3.84 and reaches
+``PROFILE_DECISIVE`` = 16 somewhere on that side (chi2 differences are not chi2(1)-distributed where regime
+switches make the objective piecewise: a profile that plateaus at a few times 3.84 is not evidence), and
+the interval must hold the fitted value. Otherwise its profile std relative to the value gives "yes"
+(< ``IDENTIFIED_REL``) or "weakly" (< ``UNIDENTIFIED_REL``). A profile point below the fit by more than 3.84
+means the fit missed the global minimum (a secondary basin): the fit is polished again from there once
+and the verdict redone (``refit_from_profile`` in the report). The Jacobian's sandwich covariance
 A+ B A+ (A = J^T J, B = J^T S J, S each channel's residual variance at the fit) is kept as the *local* std
 (``local_std``), the correlations and the trade-offs (|correlation| > ``TRADE_OFF_CORR``); a parameter the
 Jacobian does not see is also scanned across its bounds with the rest held (``range_scan``). The latency's
 profile is the same rule on its integer range: the continuous parameters re-optimised at every latency,
-identified when only one latency lies within 3.84 of the minimum and the profile rises on both sides (a
-best latency at the range's upper end is not identified; below a lower bound of 0 there is none). The
+identified when only one latency lies within 3.84 of the minimum and the profile rises on both sides (to
+16; a best latency at the range's upper end is not identified; below a lower bound of 0 there is none). The
 profiles cost about as many replays as the fit (measured on issue 25's log: 2 363 plants, 19 s, beside a
 fit of 2 560).
 
@@ -610,6 +615,12 @@ PROFILE_CHUNK = 48  # plants per replay batch in the profiles (below the plant's
 # 2-core machine the threaded kernel ran 3-10x slower per plant than the serial one; measured 2026-12-22)
 PROFILE_LM_ITERS = 4  # batched Levenberg-Marquardt iterations re-optimising the others at each point
 PROFILE_FD = 1e-3  # its forward-difference step, a fraction of each bound range (wider than a regime jag)
+# A side of a profile counts as rising only if it also reaches PROFILE_DECISIVE (4 standard deviations of a
+# parabola) somewhere within the bounds: chi2 differences here are not chi2(1)-distributed everywhere (regime
+# switches make the objective piecewise; measured on a drawn set, bench under mode 2: the hidden values 17.6
+# above the fit with 5 free parameters, and k_r0's profile rising past 3.84 to a plateau of 11.6 that holds
+# the hidden value, -11 %, where the 3.84 interval alone claimed 0.9 %).
+PROFILE_DECISIVE = 16.0
 Z95 = 1.959964  # a normal's 95 % half-width in standard deviations: the profile std is the interval / (2 Z95)
 
 
@@ -687,11 +698,13 @@ def profile_parameter(rfun, x_fit: np.ndarray, chi_fit: float, lo: np.ndarray, h
     return {"values": vals[order], "chi2": chi[order], "others": np.vstack([X, x_fit[None]])[order]}
 
 
-def profile_summary(values, chi2, value: float, threshold: float = PROFILE_DCHI2) -> dict:
+def profile_summary(values, chi2, value: float, threshold: float = PROFILE_DCHI2,
+                    decisive: float = PROFILE_DECISIVE) -> dict:
     """What a profile says: the interval where chi2 stays within ``threshold`` of its minimum (the hull of every
-    point below it, each edge interpolated to the crossing), whether the profile rises past the threshold on
-    each side within the bounds (the outermost values are the bounds), and the std the interval implies (its
-    width / (2 x 1.96)); a profile that does not rise on both sides gives no finite std."""
+    point below it, each edge interpolated to the crossing), whether the profile rises on each side within the
+    bounds (the outermost values are the bounds): past the threshold and, somewhere on that side, to
+    ``decisive``; and the std the interval implies (its width / (2 x 1.96)); a profile that does not rise on
+    both sides gives no finite std."""
     v, c = np.asarray(values, dtype=float), np.asarray(chi2, dtype=float)
     d = c - np.min(c)
     below = np.flatnonzero(d < threshold)
@@ -702,7 +715,8 @@ def profile_summary(values, chi2, value: float, threshold: float = PROFILE_DCHI2
         q_in, q_out = math.sqrt(max(d[j_in], 0.0)), math.sqrt(d[j_out])
         return float(v[j_in] + (math.sqrt(threshold) - q_in) / (q_out - q_in) * (v[j_out] - v[j_in]))
 
-    rises_lower, rises_upper = a > 0, b < len(v) - 1
+    rises_lower = a > 0 and float(d[:a].max()) >= max(decisive, threshold)
+    rises_upper = b < len(v) - 1 and float(d[b + 1:].max()) >= max(decisive, threshold)
     lo_edge = cross(a, a - 1) if rises_lower else float(v[0])
     hi_edge = cross(b, b + 1) if rises_upper else float(v[-1])
     both = rises_lower and rises_upper
@@ -738,8 +752,9 @@ def latency_profile(rfun_at, x_fit: np.ndarray, lat_range, lo, hi, lower_is_phys
     d = chi - chi.min()
     inside = [L for L, v in zip(lats, d) if v < threshold]
     best = lats[int(np.argmin(chi))]
-    rises_lower = best > lats[0] or (lower_is_physical and lats[0] == 0)
-    rises_upper = best < lats[-1]
+    bi = lats.index(best)
+    rises_lower = (best > lats[0] and float(d[:bi].max()) >= PROFILE_DECISIVE) or (lower_is_physical and best == 0)
+    rises_upper = best < lats[-1] and float(d[bi + 1:].max()) >= PROFILE_DECISIVE
     order = np.sort(chi)
     ident = "yes" if (len(inside) == 1 and rises_lower and rises_upper) else "no"
     return {"values": lats, "chi2": chi.tolist(), "interval": [min(inside), max(inside)], "best": int(best),
@@ -1141,8 +1156,9 @@ def _report_md(rep: dict) -> str:
            "and at values stepping away from the fit, the others re-optimised at every point (batched "
            f"Levenberg-Marquardt, {PROFILE_LM_ITERS} iterations from the fit); the interval is where the profile "
            f"stays within +{pc['threshold_dchi2']:g} of its minimum (chi2(1)'s 95 % level) and the std is its width "
-           f"/ 3.92. A parameter whose profile does not rise by {pc['threshold_dchi2']:g} on both sides within its "
-           "bounds is **not identifiable** whatever its local (Jacobian) std says. Profiles in profiles.png and "
+           f"/ 3.92. A parameter whose profile does not rise past {pc['threshold_dchi2']:g}, and to "
+           f"{PROFILE_DECISIVE:g} somewhere, on both sides within its bounds (or whose interval misses the fit) is "
+           "**not identifiable** whatever its local (Jacobian) std says. Profiles in profiles.png and "
            f"calibration.json ({pc['plants']} plants replayed, {pc['seconds']:.1f} s). Channel noise levels of the "
            "profiles (max of the stated level and the fit's residual RMS): "
            + ", ".join(f"{k} {v:.3g}" for k, v in zip(("x_cam", "x_m", "theta_m"), pc["noise"])) + "."]
