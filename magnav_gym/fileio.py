@@ -16,6 +16,12 @@ from .params import UserInputError
 def atomic_write(path: str | os.PathLike, write: Callable[[io.BufferedWriter], None]) -> Path:
     """Call ``write(fh)`` on a temporary file beside ``path``, then rename it to ``path``."""
     p = Path(path)
+    q = p.parent
+    while not q.exists() and q != q.parent:
+        q = q.parent
+    if not q.is_dir():  # mkdir would say only "File exists"
+        raise OutputError(f"{p}: {q} is a file, not a folder, so {p.name} cannot be written under it; pass a path in "
+                          "a folder")
     p.parent.mkdir(parents=True, exist_ok=True)
     tmp = p.with_name(f".{p.name}.{os.getpid()}.tmp")
     try:

@@ -378,3 +378,11 @@ def test_calibrate_bounds_the_work_a_spec_may_ask_for(extra, argv, match, tmp_pa
     spec.write_text(spec.read_text().replace("popsize: 10\nmaxiter: 30\n", "") + extra)
     _one_line(capsys, ["calibrate", str(spec), "--out", "cal", *argv], match)
     assert not (tmp_path / "cal").exists()
+
+
+def test_a_file_path_under_a_file_is_refused_naming_the_file(tmp_path, capsys, monkeypatch):
+    """fileio.atomic_write, under every writer: was "[Errno 17] File exists: 'a-file'"."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "a-file").write_text("x")
+    _one_line(capsys, ["calibrate", "--example", "a-file/log.csv"], "a-file is a file, not a folder, so log.csv")
+    assert (tmp_path / "a-file").read_text() == "x"
