@@ -187,6 +187,9 @@ def _type_name(tp) -> str:
 # forces ~1e-6 N, lengths ~1e-2 m, magnetisation ~1e6 A/m) or weight of its reward comes near it, and past it
 # sums overflow (reward.normal_weight: 1e308 turned every reward into -inf / nan).
 ABSURD = 1e12
+# ... and any number nearer 0 than this, but not 0: no quantity of the model comes near it either, and its square
+# underflows to 0 in the kernels, which then divide by zero (reward.error_scale: 1e-200 did).
+TINY = 1e-100
 
 
 def _check_number(v, path: str, allow_inf: bool):
@@ -199,6 +202,9 @@ def _check_number(v, path: str, allow_inf: bool):
     if abs(v) > ABSURD:
         raise ConfigError(f"{path} = {v!r}: beyond any sensible value (|value| <= {ABSURD:g} in SI units); "
                           "check the units and the exponent")
+    if v != 0 and abs(v) < TINY:
+        raise ConfigError(f"{path} = {v!r}: nearer 0 than any sensible value (0 or |value| >= {TINY:g} in SI units; "
+                          "its square underflows to 0); check the units and the exponent")
     return v
 
 

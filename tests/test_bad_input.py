@@ -206,16 +206,17 @@ def test_calibrate_refuses_a_spec_with_unusable_numbers(old, new, match, tmp_pat
 
 
 @pytest.mark.parametrize("section, key, value, match", [
-    # each ended in ZeroDivisionError inside the step kernel (V M^2, m r^2, ... underflowed to 0)
-    ("magnet", "magnetization", "1.0e-170", "magnetization = 1e-170 A/m: must be >= 1000 A/m"),
-    ("mo", "radius", "1.0e-110", "radius = 1e-110 m: must be >= 1e-06 m"),
-    ("mo", "mass", "1.0e-320", "mass = 1e-320 kg: must be >= 1e-20 kg"),
-    ("mo", "susceptibility", "1.0e-200", "susceptibility = 1e-200: must be >= 1e-06"),
-    ("fluid", "permittivity", "7.0e-10", "give it relative to eps0, not in F/m"),
-    ("contact", "stribeck_speed", "1.0e-200", "stribeck_speed = 1e-200 m/s: must be >= 1e-06 m/s"),
-    ("drive", "gear_ratio_theta", "1.0e-200", "gear_ratio_theta = 1e-200: must be >= 0.01"),
+    # magnetization, radius and couple_c ended in ZeroDivisionError inside the step kernel at these values (V M^2
+    # underflowed to 0; log(1 - c) = 0); the others are refused by the same physical bounds
+    ("magnet", "magnetization", "1.0e-80", "magnetization = 1e-80 A/m: must be >= 1000 A/m"),
+    ("mo", "radius", "1.0e-60", "radius = 1e-60 m: must be >= 1e-06 m"),
     ("drive", "couple_c", "1.0e-20", "couple_c = 1e-20: must be >= 1e-06"),
-    ("magnet", "side_x", "1.0e-320", "side_x = 1e-320 m: must be >= 0.0001 m"),  # silently a plant with no force
+    ("mo", "mass", "1.0e-30", "mass = 1e-30 kg: must be >= 1e-20 kg"),
+    ("mo", "susceptibility", "1.0e-9", "susceptibility = 1e-09: must be >= 1e-06"),
+    ("fluid", "permittivity", "7.0e-10", "give it relative to eps0, not in F/m"),
+    ("contact", "stribeck_speed", "1.0e-9", "stribeck_speed = 1e-09 m/s: must be >= 1e-06 m/s"),
+    ("drive", "gear_ratio_theta", "1.0e-3", "gear_ratio_theta = 0.001: must be >= 0.01"),
+    ("magnet", "side_x", "1.0e-9", "side_x = 1e-09 m: must be >= 0.0001 m"),  # silently a plant with no force
 ])
 def test_non_physical_plant_parameters_are_refused_with_the_fix(section, key, value, match, tmp_path, capsys,
                                                                  monkeypatch):
@@ -386,3 +387,15 @@ def test_a_file_path_under_a_file_is_refused_naming_the_file(tmp_path, capsys, m
     (tmp_path / "a-file").write_text("x")
     _one_line(capsys, ["calibrate", "--example", "a-file/log.csv"], "a-file is a file, not a folder, so log.csv")
     assert (tmp_path / "a-file").read_text() == "x"
+
+
+@pytest.mark.parametrize("text, match", [
+    ("reward:\n  error_scale: 1.0e-200\n", "reward.error_scale = 1e-200: nearer 0 than any sensible value"),  # was
+    ("reward:\n  normal_scale: 5.0e-324\n", "reward.normal_scale = 5e-324: nearer 0"),  # ZeroDivisionError
+    ("plant:\n  mo:\n    susceptibility: 1.0e-200\n", "plant.mo.susceptibility = 1e-200: nearer 0"),
+])
+def test_numbers_nearer_zero_than_any_quantity_of_the_model_are_refused(text, match, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "c.yaml").write_text(text)
+    _one_line(capsys, ["run", "--config", "c.yaml", "--seconds", "1", "--out", "r"], match)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c.yaml"]
