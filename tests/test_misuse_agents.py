@@ -559,7 +559,7 @@ def test_statistics_files_are_bounded_in_size(tmp_path, monkeypatch):
     import magnav_agents.factory as F
 
     run = _policy_copy(tmp_path / "p")
-    load_agent(run / "model.zip")
+    F.load_normalization(run / "vecnormalize.json", 16)  # the file as shipped reads
     monkeypatch.setattr(F, "MAX_STATS_BYTES", 100)
     with pytest.raises(UserInputError, match="bytes, more than the 100 statistics may have"):
         load_agent(run / "model.zip")
