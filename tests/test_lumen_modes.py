@@ -144,9 +144,12 @@ def test_yaw_turns_by_pi_and_flips_the_tilt_at_the_end_of_the_range(env):
     st[:, LM._SIGN], st[:, LM._PHASE] = 1.0, LM.RUN
     st[:, LM._PSI] = math.radians(175.0)
     head = np.radians([179.0, -178.0])  # the second has passed +180 deg (the range's end)
+    prev = st.copy()
     pol._yaw(st, head, None, None)
     assert np.degrees(st[:, LM._PSI]) == pytest.approx([179.0, 2.0])
     assert list(st[:, LM._SIGN]) == [1.0, -1.0] and list(st[:, LM._PHASE]) == [LM.RUN, LM.ALIGN]
+    assert list(pol.turned(prev, st)) == [False, True]  # what run_episodes counts as a turn
+    assert not pol.turned(pol.initial_state(1), st[1:]).any()  # the start's choice is not one
 
 
 # measured on seed 0 (seeds 1 and 2 alike): after the start-up (t > 1 s) mode 2 stays within 0.33 mm of the
@@ -174,7 +177,7 @@ def test_run_batch_equals_run_episodes():
     rows = LM.run_batch("MagNav-Lumen-Straight-v0", "mode3", [0, 1], overrides=SHORT)
     env = gym.make("MagNav-Lumen-Straight-v0", overrides=SHORT)
     assert rows == LM.run_episodes(env, LM.LumenMode3(env), 2, seed=0)
-    assert all(set(r) >= {"Er", "NMax", "NMax_late", "lost", "steps", "success"} for r in rows)
+    assert all(set(r) >= {"Er", "NMax", "NMax_late", "lost", "steps", "success", "turns"} for r in rows)
 
 
 @pytest.mark.slow

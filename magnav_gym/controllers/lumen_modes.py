@@ -349,7 +349,10 @@ class _LumenForceLoop:
         self._yaw(st, head, phys, m)
         # phases: ALIGN -> TILT -> RUN (module docstring)
         c = st[:, _SIGN]
-        th_eff = c * m["theta_m"]  # the tilt in the frame where psi* is the heading
+        # the magnet's tilt in the frame where its yaw is the heading: + when its yaw axis points along t, -
+        # when against (= c once ALIGN has turned it; during ALIGN after a pi turn the yaw is still the old one)
+        c_act = np.where(np.cos(m["psi_m"] - head) >= 0.0, 1.0, -1.0)
+        th_eff = c_act * m["theta_m"]
         yaw_err = st[:, _PSI] - m["psi_m"]
         ph = st[:, _PHASE]
         lg = self.lumen_gains
@@ -400,6 +403,11 @@ class _LumenForceLoop:
         return (act[0] if single else act), st
 
     # ------------------------------------------------------------------------------ pieces
+    @staticmethod
+    def turned(prev: np.ndarray, state: np.ndarray) -> np.ndarray:
+        """(n,) bool: psi* turned by pi (c flipped, a re-orientation) between two consecutive states."""
+        return (prev[:, _SIGN] != 0.0) & (prev[:, _SIGN] != state[:, _SIGN])
+
     def _yaw(self, st, head, phys, m) -> None:
         """psi* (unwrapped, in the state) and its c: picked at an episode start, then followed; turned by pi
         (c flipped, phase ALIGN) when it would leave the yaw range."""
@@ -530,16 +538,21 @@ CONTROLLERS = {"mode1": LumenMode1, "mode2": LumenMode2, "mode3": LumenMode3}
 # ------------------------------------------------------------------------------------------ roll-outs
 def run_episodes(env, policy, episodes: int, seed: int = 0, late: float = 2.0) -> list[dict]:
     """``episodes`` episodes of ``policy`` on ``env`` with seeds seed, seed + 1, ...: their ``info["metrics"]``
-    plus ``lost``, ``steps`` and ``NMax_late`` (the floor load's maximum over the frames ending after ``late``
+    plus ``lost``, ``steps``, ``NMax_late`` (the floor load's maximum over the frames ending after ``late``
     seconds: past the start state, where the magnet starts flat under the MO at 2.26 uN, and past modes 2 and
-    3's start-up, ALIGN and TILT, which end by 1.3 s at the latest)."""
+    3's start-up, ALIGN and TILT, which end by 1.3 s at the latest) and ``turns`` (modes 2 and 3's pi turns of
+    the yaw, re-orientations; 0 for a policy without ``turned``)."""
     out = []
     period = _lumen_env(env, "run_episodes")[1]
+    turned = getattr(policy, "turned", None)
     for k in range(episodes):
         obs, _ = env.reset(seed=seed + k)
-        state, start, steps, n_late = None, np.ones(1, dtype=bool), 0, 0.0
+        state, start, steps, n_late, turns = None, np.ones(1, dtype=bool), 0, 0.0, 0
         while True:
+            prev = state
             act, state = policy.predict(obs, state, start, True)
+            if turned is not None and prev is not None:
+                turns += int(turned(prev, state)[0])
             start[:] = False
             obs, _, te, tr, info = env.step(act)
             steps += 1
@@ -547,7 +560,7 @@ def run_episodes(env, policy, episodes: int, seed: int = 0, late: float = 2.0) -
                 n_late = max(n_late, float(info["step_log"][LP.D_N_MAX]))
             if te or tr:
                 out.append({**{key: float(v) for key, v in info["metrics"].items()}, "lost": bool(info["lost"]),
-                            "steps": steps, "NMax_late": n_late})
+                            "steps": steps, "NMax_late": n_late, "turns": turns})
                 break
     return out
 
@@ -570,9 +583,14 @@ def run_batch(env_id: str, controller: str, seeds, late: float = 2.0, **make_kwa
     live = np.ones(n, dtype=bool)
     steps = np.zeros(n, dtype=np.int64)
     n_late = np.zeros(n)
+    turns = np.zeros(n, dtype=np.int64)
+    turned = getattr(pol, "turned", None)
     rows: list = [None] * n
     while live.any():
+        prev = state
         act, state = pol.predict(obs, state, start, True)
+        if turned is not None and prev is not None:
+            turns += turned(prev, state) & live
         start[:] = False
         obs, _, te, tr, info = venv.step(act)
         steps[live] += 1
@@ -581,13 +599,14 @@ def run_batch(env_id: str, controller: str, seeds, late: float = 2.0, **make_kwa
         done = (te | tr) & live
         for i in np.flatnonzero(done):
             rows[i] = {**{k: float(v[i]) for k, v in info["metrics"].items()}, "lost": bool(info["lost"][i]),
-                       "steps": int(steps[i]), "NMax_late": float(n_late[i])}
+                       "steps": int(steps[i]), "NMax_late": float(n_late[i]), "turns": int(turns[i])}
         live &= ~done
     venv.close()
     return rows
 
 
-COLUMNS = (("success", "success", "{:.1%}"), ("lost", "lost", "{:d}"), ("Er", "Er mm", "{:.3f}"),
+COLUMNS = (("success", "success", "{:.1%}"), ("lost", "lost", "{:d}"), ("turns", "pi turns", "{:d}"),
+           ("Er", "Er mm", "{:.3f}"),
            ("ErMax", "ErMax mm", "{:.3f}"), ("cross_rms", "cross mm", "{:.3f}"), ("NMax", "NMax uN", "{:.3f}"),
            ("NMax_late", "NMax>2s uN", "{:.3f}"), ("N_side_max", "Nside uN", "{:.3f}"),
            ("side_time", "side s", "{:.2f}"), ("progress", "progress", "{:.3f}"))
@@ -595,10 +614,11 @@ _UNIT = {"Er": 1e3, "ErMax": 1e3, "cross_rms": 1e3, "NMax": 1e6, "NMax_late": 1e
 
 
 def summarise(rows: list[dict]) -> dict:
-    """Success rate, lost count and the means of the metrics (display units: mm, uN, s) of ``rows``."""
+    """Success rate, the number of episodes lost and of those with a pi turn of the yaw, and the means of the
+    metrics (display units: mm, uN, s) of ``rows``."""
     out = {"n": len(rows), "success": float(np.mean([r["success"] for r in rows])),
-           "lost": int(sum(r["lost"] for r in rows))}
-    for k, *_ in COLUMNS[2:]:
+           "lost": int(sum(r["lost"] for r in rows)), "turns": int(sum(r["turns"] > 0 for r in rows))}
+    for k, *_ in COLUMNS[3:]:
         out[k] = float(np.mean([r[k] for r in rows])) * _UNIT.get(k, 1.0)
     return out
 
