@@ -98,30 +98,48 @@ def test_shipped_hyperparameter_files_are_valid():
 
 @pytest.mark.slow
 def test_rl_zoo3_train_enjoy_optimize_and_evaluate(tmp_path):
-    """rl_zoo3 reads configs/agents-style files with env_kwargs (the recipe's env), trains, enjoys, runs a
-    two-trial --optimize that writes its report, and `magnav evaluate` takes the zoo run in its own env,
-    refusing the pickled statistics until they are converted."""
+    """The README's rl_zoo3 commands (issue 25 §3.1): rl_zoo3 reads configs/agents-style files with env_kwargs
+    (the recipe's env), trains with periodic evaluation (--eval-freq: its eval env needs --eval-env-kwargs, or
+    it runs plain MagNav-v0 and fails on the observation shape), enjoys, runs a two-trial --optimize with the
+    default (median) pruner whose trials complete (without --eval-env-kwargs every trial was pruned), the
+    curves command reads the zoo's TensorBoard folder and its evaluations.npz, and `magnav evaluate` takes the
+    zoo run in its own env, refusing the pickled statistics until they are converted."""
     pytest.importorskip("rl_zoo3")
     conf = tmp_path / "ppo.yaml"
     conf.write_text(replaced(PPO_YAML, "MagNav-v0:\n", "MagNav-v0:\n  env_kwargs:\n    config: "
                                 "configs/env/train_general.yaml\n"))
+    eval_env = ["--eval-env-kwargs", "config:'configs/env/train_general.yaml'"]  # the README's, unquoted by a shell
     zoo = [sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", "MagNav-v0", "--gym-packages",
            "magnav_gym", "--conf-file", str(conf), "-n", "256", "--seed", "0"]
-    res = subprocess.run(zoo + ["-f", str(tmp_path / "logs")], capture_output=True, text=True, timeout=600,
-                         cwd=tmp_path)
+    res = subprocess.run(zoo + ["-f", str(tmp_path / "logs"), "--eval-freq", "128", "--eval-episodes", "1",
+                                "--tensorboard-log", str(tmp_path / "tb")] + eval_env,
+                         capture_output=True, text=True, timeout=600, cwd=tmp_path)
     assert res.returncode == 0, res.stderr[-3000:]
     run = tmp_path / "logs" / "ppo" / "MagNav-v0_1"
     assert (run / "MagNav-v0.zip").is_file()
+    with np.load(run / "evaluations.npz") as z:
+        assert z["timesteps"].tolist() == [128, 256] and np.isfinite(z["results"]).all()  # 2 envs x 64 steps each
+    from magnav_agents.curves import main as curves_main, read_runs
+
+    runs = read_runs(tmp_path / "tb")
+    assert list(runs) == ["MagNav-v0/PPO_1"] and [s for s, _ in runs["MagNav-v0/PPO_1"]["eval/mean_reward"]] == [128, 256]
+    assert curves_main([str(tmp_path / "tb"), "--out", str(tmp_path / "zoo_curve.png")]) == 0
     res = subprocess.run([sys.executable, "-m", "rl_zoo3.enjoy", "--algo", "ppo", "--env", "MagNav-v0",
                           "--gym-packages", "magnav_gym", "-f", str(tmp_path / "logs"), "-n", "50", "--no-render"],
                          capture_output=True, text=True, timeout=600, cwd=tmp_path)
     assert res.returncode == 0, res.stderr[-3000:]
-    res = subprocess.run(zoo + ["-f", str(tmp_path / "opt"), "-optimize", "--n-trials", "2", "--n-jobs", "1",
-                                "--sampler", "random", "--pruner", "none", "--n-evaluations", "1", "--eval-episodes",
-                                "1", "--eval-env-kwargs", "config:'configs/env/train_general.yaml'"],
+    # --seed 61: the random sampler's first two PPO draws are small (n_steps 64 and 32), so the trials are quick
+    opt = [a if a != "0" else "61" for a in zoo]
+    res = subprocess.run(opt + ["-f", str(tmp_path / "opt"), "-optimize", "--n-trials", "2", "--n-jobs", "1",
+                                "--sampler", "random", "--n-evaluations", "1", "--eval-episodes", "1"] + eval_env,
                          capture_output=True, text=True, timeout=900, cwd=tmp_path)
     assert res.returncode == 0, res.stderr[-3000:]
-    assert list((tmp_path / "opt" / "ppo").glob("report_MagNav-v0_2-trials*.csv"))
+    assert "Pruner: median" in res.stdout and "pruned" not in res.stdout + res.stderr
+    (report,) = (tmp_path / "opt" / "ppo").glob("report_MagNav-v0_2-trials*.csv")
+    import csv
+
+    rows = list(csv.DictReader(report.open()))
+    assert [r["state"] for r in rows] == ["COMPLETE", "COMPLETE"] and all(np.isfinite(float(r["value"])) for r in rows)
     from magnav_agents.factory import UnsafeFileError, convert_pickle
     from magnav_gym.experiments.evaluate import evaluate
 
@@ -317,3 +335,78 @@ def test_curves_short_runs_zoo_layouts_and_the_command_line(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "no learning-curve scalars" in err and "--tensorboard-log" in err
     assert curves.main([str(tmp_path / "missing")]) == 2 and "is not a folder" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("name", ["ppo", "mode3"])
+def test_scoring_setup_scores_as_magnav_evaluate_with_plain_sb3(name):
+    """Issue 25 §3.4: evaluate_policy on scoring_setup's env gives, episode by episode, the metrics of the
+    project's own rollout on the same trial seeds (the policy's env and JSON statistics; mode 3's start pose)."""
+    from stable_baselines3.common.evaluation import evaluate_policy
+
+    from magnav_agents.scoring import episode_metrics, model_path, scoring_setup
+    from magnav_gym.config import make_config, to_dict
+    from magnav_gym.experiments.evaluate import load_policy
+    from magnav_gym.experiments.rollout import rollout, trial_seeds
+
+    over = {"scenario.horizon": 1.0}
+    policy, venv = scoring_setup(name, n_envs=3, seed=7, overrides=over)
+    found: list = []
+    returns, lengths = evaluate_policy(policy, venv, n_eval_episodes=3, return_episode_rewards=True,
+                                       callback=episode_metrics(found))
+    if name == "mode3":
+        cfg = make_config(overrides=over)
+    else:
+        from magnav_agents.factory import trained_interface
+
+        cfg = make_config(to_dict(trained_interface(model_path(name))), overrides=over)
+        from stable_baselines3 import PPO
+
+        obs = venv.reset()  # plain SB3: PPO.load on the same env acts as the rebuilt network does
+        np.testing.assert_allclose(PPO.load(model_path(name), device="cpu").predict(obs, deterministic=True)[0],
+                                   policy.predict(obs, deterministic=True)[0], atol=1e-6)
+    ref = rollout(load_policy(name, cfg), cfg, trial_seeds(7, 3))
+    assert lengths == [30, 30, 30] and len(found) == 3
+    for k in ("Er", "NMax"):
+        np.testing.assert_allclose([m[k] for m in found], ref.metrics[k], rtol=1e-9)
+
+
+def test_sb3_env_reset_options_apply_to_every_reset():
+    from magnav_gym.envs.sb3 import MagNavSB3VecEnv
+    from magnav_gym.params import UserInputError
+    from magnav_gym.physics import plant as P
+
+    venv = MagNavSB3VecEnv(2, overrides={"scenario.horizon": 0.1}, seed=0, reset_options={"theta0": 1.0})
+    venv.reset()
+    assert np.allclose(venv.core.state[:, P.S_THETA_M], 1.0)
+    for _ in range(3):  # 3 frames: both envs end and are reset inside step_wait
+        _, _, done, _ = venv.step(np.zeros((2, 2), np.float32))
+    assert done.all() and np.allclose(venv.core.state[:, P.S_THETA_M], 1.0)  # the autoreset took the options
+    venv.set_options({"x0": 0.002})  # set_options adds to them, for the next reset only
+    venv.reset()
+    assert np.allclose(venv.core.state[:, P.S_X], 0.002) and np.allclose(venv.core.state[:, P.S_THETA_M], 1.0)
+    assert MagNavSB3VecEnv(2, seed=[5, 9])._seeds == [5, 9]
+    with pytest.raises(UserInputError, match="3 seeds for 2 envs"):
+        MagNavSB3VecEnv(2, seed=[1, 2, 3])
+    with pytest.raises(UserInputError, match="reset_options"):
+        MagNavSB3VecEnv(2, reset_options=1.0)
+    with pytest.raises(UserInputError, match="not a shipped policy"):
+        from magnav_agents.scoring import scoring_setup
+
+        scoring_setup("no-such-policy")
+
+
+@pytest.mark.slow
+def test_readme_plain_sb3_scoring_example_runs(capsys):
+    """The README's example of magnav_agents.scoring, run as printed (issue 25 §3.4)."""
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    section = text.split("#### Scoring a policy with plain Stable-Baselines3", 1)[1]
+    code = re.search(r"```python\n(.*?)```", section, re.S).group(1)
+    assert "scoring_setup" in code and "PPO.load" in code
+    scope: dict = {}
+    exec(compile(code, "README.md", "exec"), scope)  # noqa: S102 - the project's own README
+    out = capsys.readouterr().out.splitlines()
+    assert [line.split(":")[0] for line in out] == ["ppo", "mode3"] and all("Er " in line for line in out)
+    assert np.isfinite(scope["mean"]) and scope["mean"] < 0

@@ -12,7 +12,9 @@ etc. on top) and carries its ``spec`` and ``cost_budget``. ``get_attr`` / ``env_
 env: per-env ``params``, ``perturbation`` and ``reference``; the shared value of everything else (``spec``,
 ``clocks``, ``cost_budget``, ``layout``, ``config``, ...). ``render_mode="rgb_array"`` draws every env's frame
 (``get_images``; ``render()`` tiles them, so that SB3's ``VecVideoRecorder`` records the batch): keep N small
-for videos.
+for videos. ``reset_options`` apply to every reset, autoresets included (e.g. a scripted mode's
+``reset_options()``: its start pose); ``seed`` is one int (env i gets seed + i) or one seed per env.
+Scoring a shipped or trained policy with ``evaluate_policy``: ``magnav_agents.scoring.scoring_setup``.
 """
 
 from __future__ import annotations
@@ -57,8 +59,8 @@ def _registered(env_id: str, config, profile, scenario, overrides):
 class MagNavSB3VecEnv(VecEnv):
     def __init__(self, num_envs: int, config: EnvConfig | dict | str | None = None, *,
                  profile: str | None = None, scenario: str | None = None,
-                 overrides: dict[str, Any] | None = None, seed: int | None = None, env_id: str | None = None,
-                 render_mode: str | None = None):
+                 overrides: dict[str, Any] | None = None, seed: int | list[int] | None = None,
+                 env_id: str | None = None, render_mode: str | None = None, reset_options: dict | None = None):
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or not 1 <= num_envs <= 1_000_000:
             raise UserInputError(f"num_envs = {num_envs!r}: an integer in 1..1000000")
         if render_mode not in (None, "rgb_array"):
@@ -72,8 +74,16 @@ class MagNavSB3VecEnv(VecEnv):
         self.render_mode = render_mode
         super().__init__(int(num_envs), self.core.observation_space, self.core.action_space)
         self.metadata = {"render_modes": ["rgb_array"], "render_fps": round(self.config.plant.sensor.camera_rate)}
-        if seed is not None:
+        if isinstance(seed, (list, tuple, np.ndarray)):  # one seed per env (e.g. experiments.rollout.trial_seeds)
+            if len(seed) != self.num_envs:
+                raise UserInputError(f"{len(seed)} seeds for {self.num_envs} envs")
+            self._seeds = [int(s) for s in seed]
+        elif seed is not None:
             self.seed(seed)
+        # options of every reset, autoresets included (set_options adds to them for the next reset only)
+        if reset_options is not None and not isinstance(reset_options, dict):
+            raise UserInputError(f"reset_options = {reset_options!r}: a dict of reset options, e.g. {{'theta0': 1.4}}")
+        self.episode_options = dict(reset_options or {})
         self._actions = np.zeros((self.num_envs, 2))
         self._ep_return = np.zeros(self.num_envs)
         self._ep_len = np.zeros(self.num_envs, dtype=np.int64)
@@ -81,7 +91,7 @@ class MagNavSB3VecEnv(VecEnv):
         self._started = False
 
     def reset(self):
-        opts = [dict(o) for o in self._options]
+        opts = [{**self.episode_options, **o} for o in self._options]
         groups: dict[str, list[int]] = {}
         for i, o in enumerate(opts):  # envs with the same options reset in one batched call
             groups.setdefault(repr(sorted(o.items())), []).append(i)
@@ -120,7 +130,7 @@ class MagNavSB3VecEnv(VecEnv):
                 infos[i]["episode"] = {"r": float(self._ep_return[i]), "l": int(self._ep_len[i]),
                                        "t": round(time.time() - self._t0, 6)}
                 infos[i]["metrics"] = {k: v[i] for k, v in metrics.items()}
-            obs[idx] = self.core.reset_envs(idx, [None] * len(idx), None)[0]
+            obs[idx] = self.core.reset_envs(idx, [None] * len(idx), self.episode_options or None)[0]
             self._ep_return[idx] = 0.0
             self._ep_len[idx] = 0
         return obs, rew.astype(np.float32), done, infos
