@@ -306,6 +306,33 @@ def test_torchrl_gym_env_with_num_envs_rolls_past_the_first_autoreset():
     assert td.batch_size == (4, 70) and td["next", "done"].sum() == 4 * 2
 
 
+@pytest.mark.slow
+def test_aggregates_agree_with_rliable():
+    """Issue 25 §3.5: experiments.aggregate against rliable itself (the `rliable` extra, in `dev`; rliable 1.2
+    needs arch 7, which imports only with pandas < 3): the IQM and the probability of improvement exactly, the
+    stratified-bootstrap CI to Monte Carlo error (two generators, 4000 resamples each)."""
+    rly = pytest.importorskip("rliable.library")
+    from rliable import metrics
+
+    from magnav_gym.experiments.aggregate import iqm, probability_of_improvement, stratified_bootstrap_ci
+
+    rng = np.random.default_rng(3)
+    s = rng.normal(50.0, 20.0, (10, 5)) + 10.0 * np.arange(5)  # (runs, tasks) normalised scores
+    assert iqm(s) == pytest.approx(metrics.aggregate_iqm(s), rel=1e-12)
+    pt, ci = rly.get_interval_estimates({"x": s}, lambda m: np.array([metrics.aggregate_iqm(m)]), reps=4000)
+    est, lo, hi = stratified_bootstrap_ci(s, reps=4000, seed=1)
+    width = hi - lo
+    assert est == pytest.approx(float(pt["x"][0]), rel=1e-12)
+    assert abs(lo - ci["x"][0, 0]) < 0.08 * width and abs(hi - ci["x"][1, 0]) < 0.08 * width
+    # P(X improves on Y) for a lower-is-better metric: rliable's (higher is better) on the negated scores, per
+    # task over runs; here each run of X has one trial per task and Y's trials are the baseline's runs
+    x = np.round(rng.normal(1.0, 0.3, (6, 4)), 1)  # rounded: ties, which both count 1/2
+    y = np.round(rng.normal(1.2, 0.3, (9, 4)), 1)
+    ours = probability_of_improvement([[x[i, j:j + 1] for j in range(4)] for i in range(6)],
+                                      [y[:, j] for j in range(4)], reps=10)[0]
+    assert ours == pytest.approx(metrics.probability_of_improvement(-x, -y), rel=1e-12)
+
+
 def test_registered_tasks_have_horizon_consistent_limits_and_metrics_at_their_end():
     from magnav_gym.config import make_config
 

@@ -12,9 +12,12 @@ at the edge of the statistical precipice", NeurIPS 2021 (the rliable library).
   statistic per task (ties count 1/2), averaged over tasks and over the runs of X: rliable's definition
   with the scripted baseline's per-trial metrics as its runs.
 
-Why not rliable itself: its latest release (1.2.0) requires ``arch < 8``, and arch 7 fails to import
-next to pandas 3 (``deprecate_kwarg() missing ... 'new_arg_name'``), so it cannot be installed beside
-this project's other extras. The formulas above are a few lines each; tests check them on known inputs.
+Why not rliable itself at run time: its latest release (1.2.0) requires ``arch < 8``, and arch 7 fails to
+import next to pandas 3 (``deprecate_kwarg() missing ... 'new_arg_name'``); it installs and imports with
+pandas < 3. So the package does not depend on it: the formulas above are a few lines each, tests check
+them on known inputs, and ``tests/test_contracts.py::test_aggregates_agree_with_rliable`` checks them
+against rliable itself (the ``rliable`` extra, part of ``dev``, pins pandas < 3): the IQM and the
+probability of improvement to 1e-12, the bootstrap CI to Monte Carlo error.
 """
 
 from __future__ import annotations
