@@ -2,7 +2,8 @@
 
 Hyperparameters come from ``configs/agents/<algo>.yaml`` in rl_zoo3's format (keyed by env id), so
 ``python -m rl_zoo3.train --algo ppo --env MagNav-v0 --gym-packages magnav_gym --conf-file
-configs/agents/ppo.yaml`` reads the same file. Training runs on the batched plant (one compiled call
+configs/agents/ppo.yaml`` reads the same file (add ``--eval-env-kwargs`` with the recipe's env: the zoo
+does not pass the yaml's ``env_kwargs`` to its evaluation env; README, "rl_zoo3"). Training runs on the batched plant (one compiled call
 for all envs) under ``VecNormalize``; every checkpoint saves the model and its normalisation statistics;
 ``--resume`` continues from the last checkpoint with the step counter intact. TensorBoard gets SB3's own
 scalars plus the reward terms and cost from ``info`` (``task/...``) and, under ``eval/``, the task metrics
