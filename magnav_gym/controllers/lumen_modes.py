@@ -17,8 +17,8 @@ and the E8 rate limits of the 1-D controllers around the encoders (0.12 m/s per 
 ``LumenMode2`` and ``LumenMode3``: the 1-D modes 2 and 3 (``controllers/modes.py``, docs/model.md §5.3-5.4)
 in the route's path frame at the MO: t = (heading_cos, heading_sin), n = (-t_y, t_x) (+ left). The magnet is
 yawed along t and everything along t is the 1-D controller with the 1-D force map (the plant's table at zero
-cross offset, which the 2-D table equals to 2.5e-10 N; the 2-D plant reproduces the 1-D one in a straight
-lumen):
+cross offset, which the 2-D table equals to 2.5e-10 N on the 58 deg branch; the 2-D plant reproduces the
+1-D one in a straight lumen):
 
     p^, v^          Savitzky-Golay (E2) of the camera's x and y;  e = e_along - (p^ - p_cam).t,
                     d = e_cross + (p^ - p_cam).n  (along- and cross-track errors of the smoothed MO)
@@ -39,17 +39,23 @@ lumen):
 The yaw: the cuboid at (psi + pi, -theta) is the cuboid at (psi, theta), so psi* is the heading (c = +1) or the
 heading + pi (c = -1, the tilt then negated): physically one magnet, and the force in the path frame is the
 1-D map's. psi* follows the heading continuously with its c; when it would leave the yaw range it turns by pi
-and c flips (a re-orientation, below). At an episode start (where theta = 0 and the yaw is free) c is chosen
-from the turn the route makes ahead (atan2(dir_sin_L, dir_cos_L) at the farthest look-ahead L): psi* is the
-representative of the heading modulo pi nearest -(pi/2) clip(turn / turn_scale, -1, 1), so a route that turns
-left starts with its room to the left (measured on seeds 0-199: the lumens that would need a turn of pi
-fall from 31 to 0 of the arcs and from 4 to 0 of the S-bends, and 3 of the random smooth lumens keep one).
+and c flips (a re-orientation, below; ``turned`` tells, the tables count them). At an episode start (where
+theta = 0 and the yaw is free) c is chosen from the turn the route makes ahead (atan2(dir_sin_L, dir_cos_L) at
+the farthest look-ahead L): psi* is the representative of the heading modulo pi nearest
+-(pi/2) clip(turn / turn_scale, -1, 1), so a route that turns left starts with its room to the left. (Counted
+on the routes of seeds 0-199 from their tangents: with psi* the representative nearest 0, 31 arcs, 4 S-bends
+and no random smooth lumen would need a pi turn on the way; with this rule 0, 0 and 3.) The tilt the magnet
+has in the path frame is th = +-theta_m, + when its yaw axis points along t: c, except during ALIGN after a pi
+turn, while the yaw is still the old one.
 
 Phases (the 1-D modes start the magnet at their tilt through the env's reset options; MagNav-Lumen's reset
-starts it flat, so the controller tilts it itself): ALIGN (tilt to 0, then yaw to psi*; the magnet under the
-MO), TILT (tilt to c theta_w, the working tilt: theta_2, or mode 3's start-up tilt, the 1-D
-``lowest_load_pose(0, N*)``; the magnet under the MO), RUN (the law above; R_x integrates only here). An
-episode starts in ALIGN; a yaw flip returns to ALIGN (about 0.6 s under the rate limits).
+starts it flat, so the controller tilts it itself): ALIGN (tilt to 0, then yaw to psi*), TILT (tilt to
+c theta_w, the working tilt: theta_2, or mode 3's start-up tilt, the 1-D ``lowest_load_pose(0, N*)``, 88 deg),
+RUN (the law above). In ALIGN and TILT the along-track command F_t,cmd is realised on the usable branch of the
+tilt the magnet has (the 1-D map's nearest row), without the cross-track offset, and R_x does not integrate.
+An episode starts in ALIGN, or in TILT when psi* is the start yaw; measured on MagNav-Lumen-v0 and -Arc-v0
+(seeds 0-59), RUN begins after 0.33 s (mode 2) / 0.47 s (mode 3), or 1.13 / 1.27-1.3 s when the start needs a
+pi turn of the yaw (about half the episodes). A pi turn later goes through ALIGN and TILT again.
 
 Gains: ``configs/controllers/lumen_mode2.yaml`` / ``lumen_mode3.yaml``: ``along`` names the 1-D preset whose
 R_x, R_Fx, tilt / load gains the along-track loop uses (read from that file, not copied: the along-track
@@ -59,7 +65,8 @@ Profile P values times the profile's force scale, as the 1-D modes'.
 ``run_episodes`` (one env, episodes in turn) and ``run_batch`` (the native vector env, one episode per sub-env,
 batched predict) roll them out;
 ``python -m magnav_gym.controllers.lumen_modes --episodes 200 --controllers mode1 mode2 mode3`` prints the
-success rate and the metrics' means on every registered MagNav-Lumen id (docs/lumen_baselines.md). The MPPI baseline is ``controllers.lumen_mppi``.
+success rate and the metrics' means on every registered MagNav-Lumen id (docs/lumen_baselines.md). The
+MPPI baseline is ``controllers.lumen_mppi``.
 """
 
 from __future__ import annotations
