@@ -568,7 +568,8 @@ def _fit_log(spec: CalibrationSpec, base: PlantParams, log: RunLog, sigma: np.nd
                                 np.asarray(d["ls"].x, dtype=float), lo, hi)
         return xp, lat, jac_at(lat)(xp), chi2_all_lat(sim_of(xp))[0], resid_at(lat)
 
-    return SimpleNamespace(refit=refit, cont=cont, names=names, lo=lo, hi=hi, scale=scale, lat_range=lat_range, lat_free=lat_free,
+    return SimpleNamespace(refit=refit, cont=cont, names=names, lo=lo, hi=hi, scale=scale, lat_range=lat_range,
+                           lat_free=lat_free,
                            de=de, polished=polished, ls=ls, latency=latency, profile=profile, x_fit=x_fit,
                            resid=resid, sim_of=sim_of, evals=evals, encoder_start=encoder_start, jac=jac,
                            pattern=pattern)
@@ -933,7 +934,8 @@ def _calibrate(spec_path, out, quiet, progress, bootstrap_replicates, backend, o
              if np.isfinite(corr[i, j]) and abs(corr[i, j]) > TRADE_OFF_CORR]
     lat_info = None
     if lat_free:
-        lat_info = {"value": int(latency), "profile_chi2": {int(L): float(c) for L, c in zip(lat_range, lat_prof["chi2"])},
+        lat_info = {"value": int(latency),
+                    "profile_chi2": {int(L): float(c) for L, c in zip(lat_range, lat_prof["chi2"])},
                     "fixed_others_chi2": {int(L): float(c) for L, c in zip(lat_range, profile)},
                     "next_best_dchi2": lat_prof["next_best_dchi2"], "interval95": lat_prof["interval"],
                     "rises_lower": lat_prof["rises_lower"], "rises_upper": lat_prof["rises_upper"],
@@ -1170,8 +1172,8 @@ def _report_md(rep: dict) -> str:
     for k, p in rep["parameters"].items():
         if not p["profile"]["contains_fit"]:
             md += ["", f"{k}: the profile reached a lower chi2 at {p['profile']['best_value']:.4g} than the fit: "
-                   "the fit is not the global minimum along it, so it is not identified (refit with more DE generations or "
-                   "polish starts)."]
+                   "the fit is not the global minimum along it, so it is not identified (refit with more DE "
+                   "generations or polish starts)."]
     for k, p in rep["parameters"].items():
         sc = p.get("range_scan")
         if sc and sc["acts"]:
