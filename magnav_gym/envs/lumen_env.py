@@ -140,8 +140,8 @@ _DOC = r"""
 
     * v0: initial release; the native vector env ``envs.lumen_vector_env.MagNavLumenVectorEnv``
       (``gym.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point")``, the same ``LumenCore``).
-      Not yet (issue 23): the paper's modes 2 and 3 generalised to the path and the MPPI baseline (mode 1 is
-      ``controllers.lumen_modes``), parameter and latency randomisation per episode, walls for the
+      The paper's modes 1-3 generalised to the path: ``controllers.lumen_modes`` (docs/lumen_baselines.md).
+      Not yet (issue 23): the MPPI baseline, parameter and latency randomisation per episode, walls for the
       non-target branches (the plant has the route's channel only), speed benchmarks of this env, the README.
     """
 
