@@ -225,8 +225,8 @@ def stage_profile(venv, acts, seed: int, steps: int) -> dict[str, float]:
     step_t = _Timer()
     timers = {"core": step_t, "plant": _Timer(step_t), "features": _Timer(step_t), "resets": _Timer()}
     obs = core.observer
-    # the feature kernel as the core calls it in a step (compute_unchecked since this task; compute before)
-    feat_name = "compute_unchecked" if hasattr(obs, "compute_unchecked") else "compute"
+    # the feature kernel's entry as the core calls it in a step (a core with _features: compute_unchecked)
+    feat_name = "compute_unchecked" if hasattr(core, "_features") else "compute"
     orig_adv = LC.LP.advance
     LC.LP.advance = timers["plant"].wrap(orig_adv)
     setattr(obs, feat_name, timers["features"].wrap(getattr(obs, feat_name)))
