@@ -6,7 +6,7 @@ Run:  python benchmarks/bench_lumen_env.py            (full, a few minutes; reco
 
 Method (as benchmarks/bench_env.py): every env runs in this process; actions are prepared outside the timed
 loops; resets (the single env's ``reset()`` at an episode end, the vector env's autoreset) count in the loop
-time. After a warm-up each figure is repeated and the repeats are interleaved across the benchmarks (round r of
+time (not the vector env's reset of all envs when its recorded stream restarts). After a warm-up each figure is repeated and the repeats are interleaved across the benchmarks (round r of
 every benchmark, then round r + 1) so that a noisy shared machine slows them alike; the median and min-max are
 printed and the ratios to HalfCheetah-v5 are formed per round.
 

@@ -142,7 +142,8 @@ _DOC = r"""
       (``gym.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point")``, the same ``LumenCore``).
       The paper's modes 1-3 generalised to the path: ``controllers.lumen_modes`` (docs/lumen_baselines.md).
       Not yet (issue 23): the MPPI baseline, parameter and latency randomisation per episode, walls for the
-      non-target branches (the plant has the route's channel only), speed benchmarks of this env, the README.
+      non-target branches (the plant has the route's channel only), the README. Speed:
+      ``benchmarks/bench_lumen_env.py`` (docs/model.md §7.11).
     """
 
 
