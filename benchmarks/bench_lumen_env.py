@@ -24,6 +24,9 @@ lumen):
 of the threaded plant count): what the loop would do with the CPU it used to itself, a guide on a machine where
 other jobs take most of the two cores (cpu/wall well below 1), not a measured throughput.
 
+The 1024-env mode-1 stream runs twice: on MagNav-Lumen-v0's drawn lumens and on one fixed lumen given in the
+config (``FIXED_LUMEN``: no lumen draw at a reset), which shows the step without the draw's cost.
+
 HalfCheetah-v5 runs with random actions (its episodes always last 1000 steps). The per-stage profile times one
 batched step of the 1024-env vector env on the mode-1 stream, split into the plant kernel
 (``lumen_plant.advance``), the feature kernel (``LumenObserver.compute``), the resets, the rest of
@@ -122,16 +125,22 @@ def replay_single_bench(key: str, env_id: str, steps: int, seed: int = 0):
     return b, env
 
 
-def make_vec(env_id: str):
+# an S-shaped lumen given in the config (task.lumen): its kernel arrays are built once, so a reset costs no
+# lumen draw; the "fixed lumen" case shows the step without the draw's cost (a reset ~0.4 ms of CPU, not ~11)
+FIXED_LUMEN = {"task.lumen": {"centerline": [[-0.045, 0.0], [-0.015, 0.012], [0.015, -0.012], [0.045, 0.0]],
+                              "width": 0.004}}
+
+
+def make_vec(env_id: str, overrides=None):
     import gymnasium as gym
 
-    return gym.make_vec(env_id, num_envs=N_VEC, vectorization_mode="vector_entry_point")
+    return gym.make_vec(env_id, num_envs=N_VEC, vectorization_mode="vector_entry_point", overrides=overrides)
 
 
-def record_mode1_vec(env_id: str, steps: int, seed: int):
+def record_mode1_vec(env_id: str, steps: int, seed: int, overrides=None):
     from magnav_gym.controllers.lumen_modes import LumenMode1
 
-    venv = make_vec(env_id)
+    venv = make_vec(env_id, overrides)
     core = venv.unwrapped.core if hasattr(venv, "unwrapped") else venv.core
     pol = LumenMode1(_Shim(core))
     obs, _ = venv.reset(seed=seed)
@@ -149,16 +158,16 @@ def record_mode1_vec(env_id: str, steps: int, seed: int):
     return acts, ends
 
 
-def vec_bench(key: str, env_id: str, stream: str, steps: int, seed: int = 0):
+def vec_bench(key: str, env_id: str, stream: str, steps: int, seed: int = 0, overrides=None):
     """The native vector env at N_VEC envs on the random or the recorded mode-1 stream (steps of it, cycled).
     The mode-1 stream restarts with reset(seed) of all N_VEC envs when it wraps; that reset is not timed (the
     steady state of training has the autoresets only, which are timed)."""
     if stream == "mode1":
-        acts, ends = record_mode1_vec(env_id, steps, seed)
+        acts, ends = record_mode1_vec(env_id, steps, seed, overrides)
     else:
         acts = np.random.default_rng(seed).uniform(-1.0, 1.0, size=(steps, N_VEC, 4)).astype(np.float32)
         ends = None
-    venv = make_vec(env_id)
+    venv = make_vec(env_id, overrides)
     venv.reset(seed=seed)
     state = {"i": 0, "done": 0, "mismatch": 0, "resets": 0}
 
@@ -186,8 +195,8 @@ def vec_bench(key: str, env_id: str, stream: str, steps: int, seed: int = 0):
         state["mismatch"] += mismatch
         return elapsed
 
-    b = Bench(key, f"{env_id} vector env, {N_VEC} envs, {stream} actions", "env-steps/s", run,
-              units_per_call=N_VEC)
+    what = f"{env_id} vector env, {N_VEC} envs, {stream} actions" + (", fixed lumen" if overrides else "")
+    b = Bench(key, what, "env-steps/s", run, units_per_call=N_VEC)
     b.env_state = state  # type: ignore[attr-defined]
     b.stream = (acts, ends)  # type: ignore[attr-defined]
     return b, venv
@@ -298,9 +307,11 @@ def main(argv: list[str] | None = None) -> int:
         envs.append(e)
     vec_random, v1 = vec_bench("vec/random", IDS[0], "random", 32)
     vec_mode1, v2 = vec_bench("vec/mode1", IDS[0], "mode1", vec_steps)
-    benches += [vec_random, vec_mode1]
-    envs += [v1, v2]
-    vec_mode1.min_calls = 1 if quick else vec_steps  # type: ignore[attr-defined]  # one whole recording
+    vec_fixed, v3 = vec_bench("vec/mode1-fixed", IDS[0], "mode1", vec_steps, overrides=FIXED_LUMEN)
+    benches += [vec_random, vec_mode1, vec_fixed]
+    envs += [v1, v2, v3]
+    for b in (vec_mode1, vec_fixed):
+        b.min_calls = 1 if quick else vec_steps  # type: ignore[attr-defined]  # one whole recording
     by_key = {b.key: b for b in benches}
     t_rec = time.perf_counter() - t_start
     print(f"recorded and built in {t_rec:.0f} s; warm-up and calibration:", flush=True)
