@@ -35,13 +35,15 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=150, help="--draws: frames of each log fitted (default 150, "
                     "the slow test's)")
     ap.add_argument("--json", default=None, help="--draws: also write the per-fit rows here")
+    ap.add_argument("--draw-seed", type=int, default=0, help="--draws: the seed of recovery_cases (default 0, "
+                    "the slow test's first 4)")
     ap.add_argument("--backend", default="local", choices=["local", "ray"])
     ap.add_argument("--gain-profiles", default=None, metavar="DIR", help="instead: profile the gains of this fit")
     args = ap.parse_args()
     if args.gain_profiles:
         return gain_profiles(args.gain_profiles)
     if args.draws:
-        return draws(args.draws, args.frames, args.backend, args.json)
+        return draws(args.draws, args.frames, args.backend, args.json, args.draw_seed)
     if args.recovery:
         return recovery(args.recovery, args.backend)
     from magnav_gym.experiments.calibrate import calibrate, find_spec
@@ -71,12 +73,12 @@ def main() -> None:
         print(f"| {name} | {wall:.1f} | {note} |")
 
 
-def draws(n: int, frames: int, backend: str, json_path: str | None) -> None:
+def draws(n: int, frames: int, backend: str, json_path: str | None, seed: int = 0) -> None:
     from magnav_gym.experiments.calibrate import RECOVERY_SEARCH as DRAW_SEARCH
     from magnav_gym.experiments.calibrate import recovery_cases, recovery_fits, recovery_verdicts
     from magnav_gym.experiments.execution import make_backend
 
-    cases = recovery_cases(n, frames=frames, search=DRAW_SEARCH)
+    cases = recovery_cases(n, seed, frames=frames, search=DRAW_SEARCH)
     be = make_backend(backend)
     t = time.perf_counter()
     try:
@@ -84,7 +86,7 @@ def draws(n: int, frames: int, backend: str, json_path: str | None) -> None:
     finally:
         be.shutdown()
     wall = time.perf_counter() - t
-    print(f"{n} hidden sets (recovery_cases(seed 0), first {frames} frames, search {DRAW_SEARCH}), {wall:.0f} s on "
+    print(f"{n} hidden sets (recovery_cases(seed {seed}), first {frames} frames, search {DRAW_SEARCH}), {wall:.0f} s on "
           f"the {backend} backend, load average {os.getloadavg()[0]:.1f}\n")
     print("| seed | controller | scenario | latency (fit/true, verdict) | " + " | ".join(
         k.split(".")[-1] + " err / std / local / verdict" for k in rows[0]["params"]) + " | s |")

@@ -1603,7 +1603,7 @@ def recovery_cases(n: int, seed: int = 0, *, frames: int | None = None, search: 
             sides = [s for s in ((1.3, 0.7) if rng.random() < 0.5 else (0.7, 1.3)) if f.lower <= v * s <= f.upper]
             hidden[f.param] = v
             start[f.param] = float(np.clip(v * (sides[0] if sides else 1.3), f.lower, f.upper))
-        cases.append({"seed": 100 + k, "hidden": hidden, "start": start,
+        cases.append({"seed": 100 + 1000 * seed + k, "hidden": hidden, "start": start,  # the episode seed
                       "policy": RECOVERY_POLICIES[k % len(RECOVERY_POLICIES)],
                       "scenario": RECOVERY_SCENARIOS[k % len(RECOVERY_SCENARIOS)], "frames": frames,
                       "search": dict(search or {})})
