@@ -25,6 +25,18 @@ def pytest_collection_modifyitems(config, items):
 
 # ---------------------------------------------------------------------------- shared expensive fixtures
 @pytest.fixture(scope="session")
+def boundscheck_env(tmp_path_factory):
+    """The environment of the NUMBA_BOUNDSCHECK stress subprocesses: bounds checks on, and one numba cache
+    for the session that none of them shares with the user's (a kernel compiled with the checks is compiled
+    once, not once per stress script: they call the same plant, field and feature kernels)."""
+    import os
+
+    root = tmp_path_factory.mktemp("boundscheck")
+    return dict(os.environ, NUMBA_BOUNDSCHECK="1", NUMBA_CACHE_DIR=str(root / "numba"),
+                MAGNAV_CACHE_DIR=str(root / "tables"))
+
+
+@pytest.fixture(scope="session")
 def fitted_example(tmp_path_factory):
     """A fresh synthetic bench log (as shipped, regenerated here) and the fit of the shipped spec to it: one fit
     per session, shared by the calibration tests that read it."""

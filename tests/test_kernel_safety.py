@@ -82,9 +82,9 @@ def test_vector_env_noise_is_each_envs_stream_with_autoreset_and_options():
 
 
 @pytest.mark.slow
-def test_kernels_stay_in_bounds_under_numba_boundscheck(tmp_path):
+def test_kernels_stay_in_bounds_under_numba_boundscheck(boundscheck_env):
     script = Path(__file__).with_name("stress_kernels.py")
-    env = dict(os.environ, NUMBA_BOUNDSCHECK="1", NUMBA_CACHE_DIR=str(tmp_path / "numba-cache"))
+    env = boundscheck_env
     res = subprocess.run([sys.executable, str(script), "--steps", "100000"], env=env, capture_output=True,
                          text=True, timeout=1800)
     assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-4000:]

@@ -10,13 +10,13 @@ import pytest
 
 
 @pytest.mark.slow
-def test_core_kernels_stay_in_bounds_under_numba_boundscheck(tmp_path):
+def test_core_kernels_stay_in_bounds_under_numba_boundscheck(boundscheck_env):
     import os
     import subprocess
     import sys
 
     script = Path(__file__).with_name("stress_lumen_core.py")
-    env = dict(os.environ, NUMBA_BOUNDSCHECK="1", NUMBA_CACHE_DIR=str(tmp_path / "numba"))
+    env = boundscheck_env
     res = subprocess.run([sys.executable, str(script), "--frames", "600"], env=env, capture_output=True,
                          text=True, timeout=1800)
     assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-4000:]

@@ -356,15 +356,14 @@ def test_layout_constants_match_their_names():
 
 
 @pytest.mark.slow
-def test_lumen_plant_stays_in_bounds_under_numba_boundscheck(tmp_path):
+def test_lumen_plant_stays_in_bounds_under_numba_boundscheck(boundscheck_env):
     import os
     import subprocess
     import sys
     from pathlib import Path
 
     script = Path(__file__).with_name("stress_lumen_plant.py")
-    env = dict(os.environ, NUMBA_BOUNDSCHECK="1", NUMBA_CACHE_DIR=str(tmp_path / "numba"),
-               MAGNAV_CACHE_DIR=str(tmp_path / "tables"))
+    env = boundscheck_env
     res = subprocess.run([sys.executable, str(script), "--frames", "20"], env=env, capture_output=True, text=True,
                          timeout=1800)
     assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-4000:]
