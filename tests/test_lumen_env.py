@@ -157,7 +157,10 @@ def test_losing_the_mo_terminates_with_the_lost_penalty_and_metrics():
 
 def test_branch_task_draws_its_target_per_episode():
     env = gym.make("MagNav-Lumen-Branch-v0")
-    targets = {env.reset(seed=s)[1]["lumen"].target for s in range(12)}
+    targets = set()
+    for s in range(12):
+        env.reset(seed=s)
+        targets.add(env.unwrapped.lumen.target)
     assert "main" in targets and targets - {"main"}  # the main daughter or the branch (named left / right)
 
 
@@ -171,7 +174,8 @@ def test_strict_config_and_bad_lumens():
     with pytest.raises(ConfigError, match="not both"):
         MagNavLumenEnv(overrides={"task.lumen": STRAIGHT, "task.lumen_file": "configs/lumens/arc.yaml"})
     env = MagNavLumenEnv(overrides={"task.lumen_file": "configs/lumens/arc.yaml"})
-    assert env.reset(seed=0)[1]["lumen"].width == 0.004
+    env.reset(seed=0)
+    assert env.lumen.width == 0.004
     with pytest.raises(UserInputError, match="horizon"):
         MagNavLumenEnv(overrides={"task.family": "arc", "task.horizon": 2.0}).reset(seed=0)
 
@@ -327,3 +331,12 @@ def test_make_vec_builds_the_native_vector_env():
     assert vec.get_attr("lumens")[0] is not vec.get_attr("lumens")[1]
     with pytest.raises(UserInputError, match="non-finite"):
         vec.step(np.full((2, 4), np.nan))
+
+
+def test_reset_info_keys_are_step_info_keys():
+    """torchrl's GymEnv fixes its info spec at reset: a key only reset has breaks its first autoreset."""
+    env = gym.make("MagNav-Lumen-Branch-v0")
+    _, info0 = env.reset(seed=0)
+    _, _, _, _, info = env.step(np.zeros(4, np.float32))
+    assert set(info0) <= set(info) and set(info0) == {"state"}
+    assert env.unwrapped.lumen.target and env.unwrapped.row.shape and env.unwrapped.goal.shape == (2,)

@@ -108,7 +108,9 @@ _DOC = r"""
     ``reward/<term>``, ``cost``, ``normal_force``, ``side_force``, ``regime``, ``ref`` (x*, y*), ``along``,
     ``cross`` (the MO's arc length and signed cross-track on the route), ``state`` (``lumen_plant.STATE_FIELDS``),
     ``step_log`` (the row of ``lumen_plant.DIAG_FIELDS``), ``lost``, ``nonfinite``, ``success``. ``reset`` returns
-    ``lumen`` (the episode's ``lumen_geometry.Lumen``), ``reference`` (the s*(t) row), ``goal`` and ``state``.
+    ``state`` only, a key every step's info has too (torchrl and other wrappers fix their info spec at reset);
+    the episode's lumen (``lumen_geometry.Lumen``), reference row and goal are ``env.unwrapped.lumen``,
+    ``.row`` and ``.goal`` (``get_attr("lumens" / "rows" / "goal")`` on the vector env).
 
     ## Registered tasks
 
@@ -197,7 +199,7 @@ class MagNavLumenEnv(gym.Env):
             raise UserInputError(f"MagNavLumenEnv.reset: no options are supported yet, got {sorted(options)}")
         # an unseeded reset continues the env's seeded generator (reset(seed=s) then reset() replays)
         ep_seed = seed if seed is not None else int(self.np_random.integers(0, 2**63 - 1))
-        info = self.core.reset_env(0, ep_seed)
+        info = {"state": self.core.reset_env(0, ep_seed)["state"]}
         if not self._started:
             self._started = True
             steps = getattr(self.spec, "max_episode_steps", None) if self.spec is not None else None
