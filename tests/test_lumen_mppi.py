@@ -31,7 +31,8 @@ def arc_env():
     ({"horizon": True}, "horizon"), ({"temperature": 0.0}, "temperature"), ({"temperature": "hot"}, "temperature"),
     ({"sigma": -0.1}, "sigma"), ({"sigma": (0.1, 0.1)}, "sigma"), ({"sigma": [0.1, 0.1, 0.1, np.nan]}, "sigma"),
     ({"sigma": 2.0}, "sigma"), ({"reach": 8.0}, "millimetres"), ({"reach": 0}, "reach"),
-    ({"smoothing": 1.0}, "smoothing"), ({"prior_fraction": 0.7}, "prior_fraction"), ({"substep_factor": 0}, "substep_factor"), ({"substep_factor": 1000}, "substep"),
+    ({"smoothing": 1.0}, "smoothing"), ({"prior_fraction": 0.7}, "prior_fraction"),
+    ({"substep_factor": 0}, "substep_factor"), ({"substep_factor": 1000}, "substep"),
 ])
 def test_bad_arguments_are_refused_with_the_fix(arc_env, kw, match):
     with pytest.raises(UserInputError, match=match):

@@ -21,11 +21,12 @@ information-theoretic form of MPPI). Every control step it
    negative every frame (the floor load alone costs ~2 per frame), so a planner that stops costing at the goal
    races the MO there ahead of the reference (measured with it: MagNav-Lumen-SBend-v0 seed 105, Er 22.8 mm,
    ErMax 43 mm, yet a success); without it the MO reaches the goal with the reference. One planner-only term:
-   a frame that ends with the MO farther than ``reach`` (5 mm) from the magnet in x-y costs w_l ((d - reach) / e_s)^2 more (w_l the env's lost weight, e_s
-   its 1 mm error scale); the env loses the MO only at 20 mm. Without it the
-   planner trades tracking for load the way the reward invites (pulling the magnet off the MO lowers the floor
-   load N far more than the 1-2 mm of error costs, the side wall taking the lateral load: measured on
-   MagNav-Lumen-SBend-v0 seeds 0 and 1, the offset grew to 14-16 mm) and a 10-frame horizon sees the loss too late,
+   a frame that ends with the MO farther than ``reach`` (5 mm) from the magnet in x-y costs
+   w_l ((d - reach) / e_s)^2 more (w_l the env's lost weight, e_s its 1 mm error scale); the env loses the MO
+   only at 20 mm. Without it the planner trades tracking for load the way the reward invites (pulling the
+   magnet off the MO lowers the floor load N far more than the 1-2 mm of error costs, the side wall taking the
+   lateral load: measured on MagNav-Lumen-SBend-v0 seeds 0 and 1, the offset grew to 14-16 mm) and a 10-frame
+   horizon sees the loss too late,
 5. weights them w_k = exp(-(S_k - min S) / lambda) / sum, sets u_nom <- sum_k w_k u_k and applies its first
    action; the nominal is then shifted by one frame (warm start), its new last frame the old last one moved by
    the reference point's displacement over that frame (x, y; yaw and tilt held).
@@ -34,19 +35,22 @@ State source: the oracle. The plant state has hidden parts the rig does not meas
 drive rates and currents, the setpoint filters) and the camera is noisy and late, so a state reconstructed from
 the observation would make the planner's model wrong in ways that are not MPPI's; reading the true state makes
 this baseline what MPC with a perfect model achieves on the task: an honest upper baseline for learned
-controllers that see only the observation, not a deployable rig controller. Its noise-free model is also the
-env's (the predicted cost of the executed actions equals the env's reward sum, tested), so its residual error
-is the planner's (finite K and H), not the model's.
+controllers that see only the observation, not a deployable rig controller. With ``substep_factor = 1`` its
+model is the env's (the predicted cost of an action sequence equals minus the env's reward sum, tested); the
+default factor 4 adds the small integration error measured in docs/lumen_mppi.md.
 
 The rollouts run on the serial kernel (``lumen_plant._lumen_serial``; ``threaded=True`` picks the threaded one):
-on the shared 2-core VM this was measured on, the threaded kernel costs ~16 ms per call in thread wake-ups
-whatever the batch (``benchmarks/bench_lumen_mppi.py`` prints both), more than the whole rollout of K = 128.
+on the shared 2-core VM the threaded kernel was 1.6x faster when the machine was quiet but 6x slower when it
+was loaded (its threads wait on each other through every scheduler slice; ``benchmarks/bench_lumen_mppi.py``,
+docs/lumen_mppi.md). The defaults (K = 128, H = 10) took 6.96 ms per control step there, 0.21 of the 30 Hz
+budget, on a quiet machine.
 
 Predict protocol (SB3's, as ``lumen_modes.LumenMode1``): ``predict(obs, state, episode_start, deterministic)``
 returns (action, state); ``state`` is the nominal sequence (1, H, 4) in action units (None or an episode start
-rebuilds it: the magnet under the reference's next H points, yaw and tilt at their encoders). One env only (the
-oracle reads row 0 of the env's core). Seeded: a fresh controller with the same ``seed`` on the same env episodes
-repeats its actions exactly; ``deterministic`` is accepted for the protocol (the planner is always seeded).
+rebuilds it: the magnet under the reference's next H points, yaw and tilt at the drives' current setpoints).
+One env only (the oracle reads row 0 of the env's core). Seeded: a fresh controller with the same ``seed`` on
+the same env episodes repeats its actions exactly; ``deterministic`` is accepted for the protocol (the planner
+is always seeded).
 """
 
 from __future__ import annotations
@@ -374,7 +378,7 @@ def summary_table(rows: list[dict]) -> str:
     for r in rows:
         groups.setdefault((r["id"], r["controller"]), []).append(r)
     out = ["| id | controller | trials | success | lost | Er mm | ErMax mm | cross mm | NMax uN | N_rms uN | "
-           "N_side_max uN | wall ms/step (min-max) | cpu ms/step |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+           "N_side_max uN | wall ms/step (min-max) | cpu ms/step |", "|---" * 13 + "|"]
     for (env_id, ctl), g in sorted(groups.items(), key=lambda kv: (kv[0][0], kv[0][1])):
         m = {k: float(np.mean([r[k] for r in g])) for k in ("Er", "ErMax", "cross_rms", "NMax", "N_rms",
                                                            "N_side_max", "ms_per_step", "cpu_ms_per_step")}
