@@ -1,7 +1,7 @@
 """Compute per control step of LumenMPPI (controllers/lumen_mppi.py) against the 30 Hz real-time budget, in one
 process, with the single env's step as the baseline measured in the same rounds.
 
-Run:  python benchmarks/bench_lumen_mppi.py                (~1-2 min after compilation)
+Run:  python benchmarks/bench_lumen_mppi.py                (~20 s on a quiet machine, minutes when loaded)
       python benchmarks/bench_lumen_mppi.py --quick        (a few seconds)
       python benchmarks/bench_lumen_mppi.py --accuracy     (also the coarse planner model against the env's)
 
