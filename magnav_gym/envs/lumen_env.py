@@ -143,9 +143,10 @@ _DOC = r"""
     * v0: initial release; the native vector env ``envs.lumen_vector_env.MagNavLumenVectorEnv``
       (``gym.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point")``, the same ``LumenCore``).
       The paper's modes 1-3 generalised to the path: ``controllers.lumen_modes`` (docs/lumen_baselines.md).
-      Not yet (issue 23): the MPPI baseline, parameter and latency randomisation per episode, walls for the
-      non-target branches (the plant has the route's channel only), the README. Speed:
-      ``benchmarks/bench_lumen_env.py`` (docs/model.md §7.11).
+      The MPPI baseline: ``controllers.lumen_mppi`` (docs/lumen_mppi.md). Reset info holds ``state`` only
+      (the lumen, reference row and goal are attributes). Not yet (issue 23): parameter and latency
+      randomisation per episode, walls for the non-target branches (the plant has the route's channel
+      only), the speed targets (``benchmarks/bench_lumen_env.py``, docs/model.md §7.11).
     """
 
 
