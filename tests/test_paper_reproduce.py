@@ -139,12 +139,11 @@ def test_controller_parameters_are_checked_in_the_spec(tmp_path):
     (tmp_path / "t.yaml").write_text("settings: {}\n")
     spec = load_spec(_spec(tmp_path, "{param: controller.mode3-paper.k_p, lower: 1.0e-5, upper: 5.0e-5}"))
     assert spec.free[0].param == "controller.mode3-paper.k_p"
+    spec = load_spec(_spec(tmp_path, "{param: controller.mode3-paper.n_star, lower: 4.0e-7, upper: 2.0e-6}"))
+    assert spec.free[0].param == "controller.mode3-paper.n_star"  # each env starts at its own N*'s pose
     for free, match in (("{param: controller.mode9.k_p, lower: 0, upper: 1}", "not a scripted controller"),
                         ("{param: controller.mode3-paper.w_n, lower: 0, upper: 1}", "no fittable gain 'w_n'"),
                         ("{param: controller.mode1-paper.k_d, lower: 0, upper: 1}", "no fittable gain 'k_d'"),
-                        # N* sets the start pose of the whole batch, so candidates would not be independent
-                        ("{param: controller.mode3-paper.n_star, lower: 4.0e-7, upper: 2.0e-6}",
-                         "no fittable gain 'n_star'"),
                         ("{param: controller.mode3-paper.k_i, lower: -1.0e-5, upper: 1.0e-5}", "not a valid gain")):
         with pytest.raises(ConfigError, match=match):
             load_spec(_spec(tmp_path, free))
@@ -226,3 +225,22 @@ def test_another_monte_carlo_seed_is_recorded_resumed_and_checked(tmp_path, monk
     record_output(old, "reproduce", {"quick": True, "trials": 4})  # a run from before the option: seed 7
     with pytest.raises(UserInputError, match="--seed 7, not 9"):
         R.reproduce(str(old), resume=True, seed=9, progress=False, quiet=True)
+
+
+def test_candidates_differing_in_n_star_are_independent_in_one_batch():
+    """A DE population runs as one batch: each candidate's metrics must be those it gets alone (mode 3's start
+    pose follows each env's own N*; before, the batch's smallest N* set every env's)."""
+    import numpy as np
+
+    from magnav_gym.config import make_config
+    from magnav_gym.experiments.calibrate import Setting, closed_loop_metrics
+
+    cfg = make_config(scenario_name="sim", overrides={"randomization.enabled": False, "scenario.horizon": 2.0})
+    setting = Setting("t", cfg, 1, {})
+    cands = [{"controller.mode3-paper.n_star": 0.5e-6}, {"controller.mode3-paper.n_star": 1.8e-6}]
+    both = closed_loop_metrics(setting, "mode3-paper", cands, [3])
+    for k, c in enumerate(cands):
+        alone = closed_loop_metrics(setting, "mode3-paper", [c], [3])
+        for m in ("Er", "NMax"):
+            np.testing.assert_allclose(both[m][k], alone[m][0], rtol=1e-12)
+    assert both["NMax"][0] != both["NMax"][1]

@@ -216,10 +216,11 @@ SPEC_KEYS = {"base", "log", "targets", "free", "noise", "popsize", "maxiter", "s
 # A free parameter ``controller.<scripted name>.<gain>`` is a gain of that controller (its gains file,
 # configs/controllers/), fitted closed loop with the plant's parameters in a target-metric fit; the gains that
 # take one value per env, so every candidate of a DE population runs in one batch (controllers/gains.py).
-# Not n_star: mode 3 starts every env of a batch at the lowest-load pose of the batch's smallest N*, so an
-# env's result depends on the other candidates' N* (measured: mode3-paper Er 22.7 mm in a DE batch, 5.5 alone).
+# n_star too: mode 3 starts each env of a batch at its own N*'s lowest-load pose (the reset options take one
+# value per env; until 2026-12-22 every env started at the batch's smallest N*'s pose, so a candidate's result
+# depended on the others': mode3-paper Er 22.7 mm in a DE batch, 5.5 alone).
 CONTROLLER_PREFIX = "controller."
-BATCHED_GAINS = ("k_p", "k_i", "k_d", "k_f")
+BATCHED_GAINS = ("k_p", "k_i", "k_d", "k_f", "n_star")
 
 
 def example_spec() -> Path:
