@@ -12,6 +12,8 @@ def pytest_addoption(parser):
 
 def pytest_configure(config):
     config.addinivalue_line("markers", "slow: end-to-end or process-starting test; runs only with --runslow")
+    config.addinivalue_line("markers", "stress(name): takes the NUMBA_BOUNDSCHECK subprocess conftest.STRESS_RUNS "
+                                       "[name] from the stress_result fixture")
 
 
 def pytest_collection_modifyitems(config, items):
@@ -24,16 +26,94 @@ def pytest_collection_modifyitems(config, items):
 
 
 # ---------------------------------------------------------------------------- shared expensive fixtures
-@pytest.fixture(scope="session")
-def boundscheck_env(tmp_path_factory):
-    """The environment of the NUMBA_BOUNDSCHECK stress subprocesses: bounds checks on, and one numba cache
-    for the session that none of them shares with the user's (a kernel compiled with the checks is compiled
-    once, not once per stress script: they call the same plant, field and feature kernels)."""
-    import os
+# ------------------------------------------------------------- the NUMBA_BOUNDSCHECK stresses (slow tier)
+# name: (script in tests/, arguments, timeout s), in the order they run. They run one after the other in a
+# background thread from the end of collection, beside the rest of the session (most of their time is
+# numba compiling with bounds checks, on the core the session leaves free), in one numba cache of their own
+# (not the user's, and shared: a kernel is compiled with the checks once, not once per script; the lumen
+# stresses call the same plant, field and feature kernels). A test marked ``@pytest.mark.stress(name)``
+# takes its finished subprocess from the ``stress_result`` fixture.
+STRESS_RUNS = {
+    "lumen_core": ("stress_lumen_core.py", ["--frames", "600"], 1800),
+    "lumen_kernels": ("stress_lumen_kernels.py", ["--points", "50000"], 900),
+    "lumen_plant": ("stress_lumen_plant.py", ["--frames", "20"], 1800),
+    "lumen_observation": ("stress_lumen_observation.py", ["--rounds", "10"], 900),
+    "kernels": ("stress_kernels.py", ["--steps", "100000"], 1800),
+}
 
-    root = tmp_path_factory.mktemp("boundscheck")
-    return dict(os.environ, NUMBA_BOUNDSCHECK="1", NUMBA_CACHE_DIR=str(root / "numba"),
-                MAGNAV_CACHE_DIR=str(root / "tables"))
+
+class _StressRunner:
+    def __init__(self, names):
+        import tempfile
+        import threading
+
+        self.names = [n for n in STRESS_RUNS if n in names]
+        self.root = tempfile.mkdtemp(prefix="magnav-boundscheck-")
+        self.done = {n: threading.Event() for n in self.names}
+        self.results: dict = {}
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def _run(self):
+        import os
+        import subprocess
+        import sys
+        from pathlib import Path
+
+        env = dict(os.environ, NUMBA_BOUNDSCHECK="1", NUMBA_CACHE_DIR=os.path.join(self.root, "numba"),
+                   MAGNAV_CACHE_DIR=os.path.join(self.root, "tables"))
+        for n in self.names:
+            script, args, timeout = STRESS_RUNS[n]
+            try:
+                self.results[n] = subprocess.run([sys.executable, str(Path(__file__).with_name(script)), *args],
+                                                 env=env, capture_output=True, text=True, timeout=timeout)
+            except Exception as e:  # noqa: BLE001 - the test reports it
+                self.results[n] = e
+            self.done[n].set()
+
+    def result(self, name):
+        self.done[name].wait()
+        r = self.results[name]
+        if isinstance(r, Exception):
+            raise r
+        return r
+
+    def close(self):
+        import shutil
+
+        self.thread.join(timeout=0 if all(e.is_set() for e in self.done.values()) else 5)
+        shutil.rmtree(self.root, ignore_errors=True)
+
+
+def _stress_name(item):
+    m = item.get_closest_marker("stress")
+    return None if m is None else m.args[0]
+
+
+def pytest_collection_finish(session):
+    names = {n for n in map(_stress_name, session.items) if n is not None}
+    unknown = names - set(STRESS_RUNS)
+    if unknown:
+        raise pytest.UsageError(f"@pytest.mark.stress names {sorted(unknown)}: not in conftest.STRESS_RUNS")
+    if names:
+        session.config._magnav_stress = _StressRunner(names)
+
+
+def pytest_sessionfinish(session):
+    runner = getattr(session.config, "_magnav_stress", None)
+    if runner is not None:
+        runner.close()
+
+
+@pytest.fixture
+def stress_result(request):
+    """The finished NUMBA_BOUNDSCHECK subprocess (``subprocess.CompletedProcess``) of the test's
+    ``@pytest.mark.stress(name)``."""
+    name = _stress_name(request.node)
+    runner = getattr(request.config, "_magnav_stress", None)
+    if name is None or runner is None:
+        raise pytest.UsageError("stress_result needs @pytest.mark.stress(name) on the test")
+    return runner.result(name)
 
 
 @pytest.fixture(scope="session")

@@ -82,11 +82,9 @@ def test_vector_env_noise_is_each_envs_stream_with_autoreset_and_options():
 
 
 @pytest.mark.slow
-def test_kernels_stay_in_bounds_under_numba_boundscheck(boundscheck_env):
-    script = Path(__file__).with_name("stress_kernels.py")
-    env = boundscheck_env
-    res = subprocess.run([sys.executable, str(script), "--steps", "100000"], env=env, capture_output=True,
-                         text=True, timeout=1800)
+@pytest.mark.stress("kernels")
+def test_kernels_stay_in_bounds_under_numba_boundscheck(stress_result):
+    res = stress_result
     assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-4000:]
     assert "total" in res.stdout
 

@@ -479,16 +479,9 @@ def test_table_at_the_edges_of_its_grid(small_table):
 
 
 @pytest.mark.slow
-def test_lumen_kernels_stay_in_bounds_under_numba_boundscheck(boundscheck_env):
-    import os
-    import subprocess
-    import sys
-    from pathlib import Path
-
-    script = Path(__file__).with_name("stress_lumen_kernels.py")
-    env = boundscheck_env
-    res = subprocess.run([sys.executable, str(script), "--points", "50000"], env=env, capture_output=True,
-                         text=True, timeout=900)
+@pytest.mark.stress("lumen_kernels")
+def test_lumen_kernels_stay_in_bounds_under_numba_boundscheck(stress_result):
+    res = stress_result
     assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-4000:]
     assert "total" in res.stdout
 

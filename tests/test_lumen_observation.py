@@ -318,14 +318,8 @@ def test_layout_is_complete_and_documented():
 
 
 @pytest.mark.slow
-def test_kernel_stays_in_bounds_under_numba_boundscheck(boundscheck_env):
-    import os
-    import subprocess
-    import sys
-
-    script = Path(__file__).with_name("stress_lumen_observation.py")
-    env = boundscheck_env
-    res = subprocess.run([sys.executable, str(script), "--rounds", "10"], env=env, capture_output=True, text=True,
-                         timeout=900)
+@pytest.mark.stress("lumen_observation")
+def test_kernel_stays_in_bounds_under_numba_boundscheck(stress_result):
+    res = stress_result
     assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-4000:]
     assert "in bounds" in res.stdout

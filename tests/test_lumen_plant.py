@@ -356,15 +356,8 @@ def test_layout_constants_match_their_names():
 
 
 @pytest.mark.slow
-def test_lumen_plant_stays_in_bounds_under_numba_boundscheck(boundscheck_env):
-    import os
-    import subprocess
-    import sys
-    from pathlib import Path
-
-    script = Path(__file__).with_name("stress_lumen_plant.py")
-    env = boundscheck_env
-    res = subprocess.run([sys.executable, str(script), "--frames", "20"], env=env, capture_output=True, text=True,
-                         timeout=1800)
+@pytest.mark.stress("lumen_plant")
+def test_lumen_plant_stays_in_bounds_under_numba_boundscheck(stress_result):
+    res = stress_result
     assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-4000:]
     assert "total" in res.stdout
