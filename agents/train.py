@@ -426,6 +426,8 @@ def train(algo: str, *, timesteps: int | None = None, seed: int = 0, out: str | 
     ckdir = outdir / "checkpoints"
     ck = None
     if resume:
+        if outdir.exists() and not outdir.is_dir():
+            raise ConfigError(f"--resume: {outdir} is a file, not a run folder; pass the folder of the run to resume")
         if not outdir.is_dir():
             raise FileNotFoundError(f"--resume: {outdir} does not exist; train without --resume first")
         _check_resume(outdir, start)
@@ -537,6 +539,9 @@ def _restore(model, ck: Path) -> None:
 
 def _check_writable(folder: Path) -> None:
     """Create ``folder`` and write a probe file now, so an unwritable --out fails before any work."""
+    blocker = next((p for p in (folder, *folder.parents) if p.exists()), None)
+    if blocker is not None and not blocker.is_dir():
+        raise ConfigError(f"--out {folder}: {blocker} is a file, not a folder; pass a folder path")
     try:
         folder.mkdir(parents=True, exist_ok=True)
         probe = folder / ".write-probe"

@@ -563,3 +563,18 @@ def test_statistics_files_are_bounded_in_size(tmp_path, monkeypatch):
     monkeypatch.setattr(F, "MAX_STATS_BYTES", 100)
     with pytest.raises(UserInputError, match="bytes, more than the 100 statistics may have"):
         load_agent(run / "model.zip")
+
+
+@pytest.mark.parametrize("argv", [["--seeds", "0-1", "--out", "{f}"], ["--seeds", "0-1", "--out", "{f}/sub"],
+                                  ["--out", "{f}"], ["--resume", "--out", "{f}"]])
+def test_train_names_a_file_in_the_way_of_its_out(tmp_path, capsys, argv):
+    """A file where train's folder should be is named as such (was "File exists" or "does not exist")."""
+    from magnav_gym.cli import main
+
+    f = tmp_path / "a-file"
+    f.write_text("x")
+    assert main(["train", "--algo", "ppo", *[a.format(f=f) for a in argv]]) != 0
+    err = capsys.readouterr().err
+    assert str(f) in err and ("is a file, not a" in err or "a file of that name is in the way" in err)
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1
+    assert f.read_text() == "x"
