@@ -464,7 +464,9 @@ def _stages(path: Path, quick: bool, trials: int, progress, quiet, _stop_after_c
               f"Table 5 Er, ErMax and NMax within {GOAL_TOL * 100:.0f} % of the paper for every mode, the four "
               "Table 5 orderings, Table 2 significant after Holm, Table 6 below 1 %; Table 4 within "
               f"{GOAL_TOL * 100:.0f} % where the same gains allow it. The gains are fixed in their YAML files; "
-              "nothing is tuned on these trials.", ""]
+              + ("the paper presets were set by hand on the first 20 of seed 7's trials (issue 22), so `--seed 8` "
+                 "measures them on trials they never saw." if seed == PAPER_SEED else
+                 f"none of seed {seed}'s trials was used to set them."), ""]
         for s in sets:
             g = res[s]["goal"]
             met = sum(ok for _, ok, _ in g["checks"])
