@@ -135,18 +135,22 @@ def load_gains(path: str | Path) -> Gains:
     kind = raw.pop("controller", None)
     if kind not in GAIN_TYPES:
         raise ConfigError(f"{p}: 'controller' must be one of {sorted(GAIN_TYPES)}, got {kind!r}")
-    cls = GAIN_TYPES[kind]
+    return strict_gains(GAIN_TYPES[kind], raw, p, f" of a {kind} controller; a gains file lists every gain")
+
+
+def strict_gains(cls, raw: dict, path, what: str):
+    """``from_dict(cls, raw)`` for the gains file ``path``: unknown keys, types and values are errors naming
+    the key and the file; missing keys are named with ``what`` and the required list."""
     try:
-        return from_dict(cls, raw)  # unknown keys, types and values (the key named)
+        return from_dict(cls, raw)
     except ConfigError as exc:
-        raise ConfigError(f"{p}: {exc}") from None
+        raise ConfigError(f"{path}: {exc}") from None
     except TypeError:
         required = [f.name for f in dataclasses.fields(cls) if f.default is dataclasses.MISSING]
         missing = [n for n in required if n not in raw]
         if not missing:
             raise
-        raise ConfigError(f"{p}: missing key(s) {missing} of a {kind} controller; a gains file lists every gain "
-                          f"({', '.join(required)})") from None
+        raise ConfigError(f"{path}: missing key(s) {missing}{what} ({', '.join(required)})") from None
 
 
 def preset_path(name: str) -> Path:

@@ -79,13 +79,13 @@ from pathlib import Path
 
 import numpy as np
 
-from ..config import ConfigError, config_root, from_dict, load_yaml, resolve_config_path
+from ..config import ConfigError, config_root, load_yaml, resolve_config_path
 from ..params import ParameterError, UserInputError, force_scale
 from ..physics import lumen_plant as LP
 from ..physics.forces import force_table
 from ..physics.lumen_table import lumen_force_table
 from .estimator import WINDOW, SavitzkyGolay
-from .gains import kind_of, load_preset, with_overrides
+from .gains import kind_of, load_preset, strict_gains, with_overrides
 from .inverse import ForceMap, solve_window
 from .modes import V_MAX, W_MAX
 
@@ -225,18 +225,9 @@ def load_lumen_gains(path) -> LumenGains:
     p = resolve_config_path(path)
     raw = load_yaml(p)
     try:
-        return from_dict(LumenGains, raw)
-    except ConfigError as exc:
-        raise ConfigError(f"{p}: {exc}") from None
+        return strict_gains(LumenGains, raw, p, "; a lumen gains file lists")
     except ParameterError as exc:
         raise ConfigError(f"{p}: {exc}") from None
-    except TypeError:
-        need = [f.name for f in dataclasses.fields(LumenGains) if f.default is dataclasses.MISSING]
-        missing = [k for k in need if k not in raw]
-        if not missing:
-            raise
-        raise ConfigError(f"{p}: missing key(s) {missing}; a lumen gains file lists "
-                          f"{', '.join(need)}") from None
 
 
 def lumen_preset_path(name: str) -> Path:
