@@ -81,6 +81,14 @@ def _env_of(env):
     return u, core
 
 
+
+def _number(x) -> float:
+    """``float(x)``, or NaN where x is not a number (the range checks then refuse it with their message)."""
+    try:
+        return float(x)
+    except (TypeError, ValueError):
+        return float("nan")
+
 class LumenMPPI:
     """MPPI on the env's plant (module docstring).
 
@@ -122,10 +130,7 @@ class LumenMPPI:
         if samples > 65536 or horizon > 600:
             raise UserInputError(f"LumenMPPI: samples = {samples}, horizon = {horizon}: at most 65536 samples and "
                                  "600 frames (the budget is one control period; see benchmarks/bench_lumen_mppi.py)")
-        try:
-            lam = float(temperature)
-        except (TypeError, ValueError):
-            lam = float("nan")
+        lam = _number(temperature)
         if not (math.isfinite(lam) and lam > 0):
             raise UserInputError(f"LumenMPPI: temperature (lambda) = {temperature!r}: give a finite number > 0 "
                                  f"(default {DEFAULTS['temperature']})")
@@ -146,27 +151,18 @@ class LumenMPPI:
         self.rw = cfg.reward
         self.range = c.range.copy()
         self.period = c.period
-        try:
-            rch = float(reach)
-        except (TypeError, ValueError):
-            rch = float("nan")
+        rch = _number(reach)
         if not (math.isfinite(rch) and 0 < rch <= cfg.termination.lost_distance):
             raise UserInputError(f"LumenMPPI: reach = {reach!r} m: give a distance in (0, "
                                  f"{cfg.termination.lost_distance}] m, the env's termination.lost_distance "
                                  f"(default {DEFAULTS['reach']} m; did you pass millimetres?)")
         self.reach = rch
-        try:
-            sm = float(smoothing)
-        except (TypeError, ValueError):
-            sm = float("nan")
+        sm = _number(smoothing)
         if not (math.isfinite(sm) and 0.0 <= sm < 1.0):
             raise UserInputError(f"LumenMPPI: smoothing = {smoothing!r}: give a correlation in [0, 1) (default "
                                  f"{DEFAULTS['smoothing']}; 0 is white noise)")
         self.smoothing = sm
-        try:
-            pf = float(prior_fraction)
-        except (TypeError, ValueError):
-            pf = float("nan")
+        pf = _number(prior_fraction)
         if not (math.isfinite(pf) and 0.0 <= pf <= 0.5):
             raise UserInputError(f"LumenMPPI: prior_fraction = {prior_fraction!r}: give a share in [0, 0.5] "
                                  f"(default {DEFAULTS['prior_fraction']}; 0 samples around the nominal only)")

@@ -21,6 +21,7 @@ from ..params import UserInputError
 from .lumen_config import LumenEnvConfig, make_lumen_config
 from .lumen_core import LumenCore
 from .spaces import OBS_BOUND
+from .vector_env import reset_request
 
 PER_ENV_ATTRS = ("lumens", "rows", "goal")  # one value per sub-env (of the core)
 
@@ -86,21 +87,9 @@ class MagNavLumenVectorEnv(VectorEnv):
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
         super().reset(seed=seed if seed is None or isinstance(seed, int) else None)
-        if seed is None or isinstance(seed, int):
-            seeds = [None if seed is None else seed + i for i in range(self.num_envs)]
-        else:
-            if len(seed) != self.num_envs:
-                raise UserInputError(f"{len(seed)} seeds for {self.num_envs} envs")
-            seeds = list(seed)
-        options = dict(options or {})
-        mask = options.pop("reset_mask", None)
+        seeds, idx, options = reset_request(self.num_envs, seed, options)
         if options:
             raise UserInputError(f"MagNavLumenVectorEnv.reset: no options but reset_mask, got {sorted(options)}")
-        if mask is not None:
-            mask = np.asarray(mask, dtype=bool).reshape(-1)
-            if mask.shape != (self.num_envs,):
-                raise UserInputError(f"options['reset_mask'] has shape {mask.shape}, expected ({self.num_envs},)")
-        idx = np.arange(self.num_envs) if mask is None else np.flatnonzero(mask)
         self._needs_reset[idx] = True  # stays so if the reset fails
         self._reset_envs(idx, [seeds[i] for i in idx])
         self._autoreset[idx] = False

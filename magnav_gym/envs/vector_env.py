@@ -49,6 +49,25 @@ def cost_budget(spec) -> float | None:
     return COST_BUDGETS.get(getattr(spec, "id", None)) if spec is not None else None
 
 
+def reset_request(num_envs: int, seed, options: dict | None) -> tuple[list, np.ndarray, dict]:
+    """A vector env's ``reset(seed, options)`` read as Gymnasium's vector envs read it: (one seed per env,
+    ``seed + i`` for an int or the list given; the envs to reset, ``options["reset_mask"]`` or all; the
+    other options)."""
+    if seed is None or isinstance(seed, int):
+        seeds = [None if seed is None else seed + i for i in range(num_envs)]
+    else:
+        if len(seed) != num_envs:
+            raise UserInputError(f"{len(seed)} seeds for {num_envs} envs")
+        seeds = list(seed)
+    options = dict(options or {})
+    mask = options.pop("reset_mask", None)
+    if mask is not None:
+        mask = np.asarray(mask, dtype=bool).reshape(-1)
+        if mask.shape != (num_envs,):
+            raise UserInputError(f"options['reset_mask'] has shape {mask.shape}, expected ({num_envs},)")
+    return seeds, (np.arange(num_envs) if mask is None else np.flatnonzero(mask)), options
+
+
 class MagNavVectorEnv(VectorEnv):
     """N MagNav envs stepped by one call of the batched plant kernel.
 
@@ -111,19 +130,7 @@ class MagNavVectorEnv(VectorEnv):
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
         super().reset(seed=seed if seed is None or isinstance(seed, int) else None)
-        if seed is None or isinstance(seed, int):
-            seeds = [None if seed is None else seed + i for i in range(self.num_envs)]
-        else:
-            if len(seed) != self.num_envs:
-                raise UserInputError(f"{len(seed)} seeds for {self.num_envs} envs")
-            seeds = list(seed)
-        options = dict(options or {})
-        mask = options.pop("reset_mask", None)
-        if mask is not None:
-            mask = np.asarray(mask, dtype=bool).reshape(-1)
-            if mask.shape != (self.num_envs,):
-                raise UserInputError(f"options['reset_mask'] has shape {mask.shape}, expected ({self.num_envs},)")
-        idx = np.arange(self.num_envs) if mask is None else np.flatnonzero(mask)
+        seeds, idx, options = reset_request(self.num_envs, seed, options)
         self._needs_reset[idx] = True  # stays so if the reset fails
         obs, env_infos = self.core.reset_envs(idx, [seeds[i] for i in idx], options or None)
         self._obs[idx] = obs
