@@ -118,17 +118,12 @@ def read_yaml(path: str | os.PathLike, loader=None):
     SafeLoader subclass) and checked: UTF-8 text, at most
     ``MAX_YAML_BYTES``, not nested too deep, no recursive alias, at most ``MAX_YAML_VALUES`` values once its
     aliases are expanded. Anything else is a ``ConfigError`` naming the file."""
+    from .fileio import read_text_file
+
     p = Path(path)
-    size = p.stat().st_size
-    if size > MAX_YAML_BYTES:
-        raise ConfigError(f"{p}: {size} bytes, more than the {MAX_YAML_BYTES} a YAML file of this project may have; "
-                          "pass the config file itself")
-    raw = p.read_bytes()
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        what = "a UTF-16 file" if raw[:2] in (b"\xff\xfe", b"\xfe\xff") else f"byte {exc.start}"
-        raise ConfigError(f"{p}: not UTF-8 text ({what}); a config is a YAML text file: save it as UTF-8") from None
+    text = read_text_file(p, MAX_YAML_BYTES, error=ConfigError,
+                          too_big="a YAML file of this project may have; pass the config file itself",
+                          not_text="a config is a YAML text file: save it as UTF-8")
     try:
         data = yaml.load(text, Loader=loader or _Loader)  # noqa: S506 - SafeLoader subclasses
     except yaml.YAMLError as exc:

@@ -13,6 +13,23 @@ from pathlib import Path
 from .params import UserInputError
 
 
+def read_text_file(path: str | os.PathLike, max_bytes: int, *, too_big: str, not_text: str,
+                   error: type[Exception] = UserInputError) -> str:
+    """A file from someone else as UTF-8 text, checked before it is decoded: at most ``max_bytes`` (else
+    ``error`` "<path>: N bytes, more than the <max_bytes> <too_big>"), and UTF-8 (else "<path>: not UTF-8 text
+    (a UTF-16 file | byte k); <not_text>")."""
+    p = Path(path)
+    size = p.stat().st_size
+    if size > max_bytes:
+        raise error(f"{p}: {size} bytes, more than the {max_bytes} {too_big}")
+    raw = p.read_bytes()
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        what = "a UTF-16 file" if raw[:2] in (b"\xff\xfe", b"\xfe\xff") else f"byte {exc.start}"
+        raise error(f"{p}: not UTF-8 text ({what}); {not_text}") from None
+
+
 def atomic_write(path: str | os.PathLike, write: Callable[[io.BufferedWriter], None]) -> Path:
     """Call ``write(fh)`` on a temporary file beside ``path``, then rename it to ``path``."""
     p = Path(path)

@@ -129,17 +129,12 @@ def read_log(path: str | Path) -> RunLog:
     p = Path(path)
     if not p.is_file():
         raise FileNotFoundError(f"log {str(p)!r} not found")
-    if p.stat().st_size > MAX_LOG_BYTES:
-        raise UserInputError(f"{p}: {p.stat().st_size} bytes, more than the {MAX_LOG_BYTES} a log may have (about "
-                             "2 h at 30 Hz); calibrate on a shorter section of the run")
-    raw = p.read_bytes()
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        utf16 = raw[:2] in (b"\xff\xfe", b"\xfe\xff")
-        raise UserInputError(f"{p}: not UTF-8 text ({'a UTF-16 file' if utf16 else f'byte {exc.start}'}): the log "
-                             "is a CSV text file (the format of `magnav calibrate --example`); save it as UTF-8 "
-                             "CSV") from None
+    from ..fileio import read_text_file
+
+    text = read_text_file(p, MAX_LOG_BYTES,
+                          too_big="a log may have (about 2 h at 30 Hz); calibrate on a shorter section of the run",
+                          not_text="the log is a CSV text file (the format of `magnav calibrate --example`); save it "
+                                   "as UTF-8 CSV")
     if "\x00" in text:
         raise UserInputError(f"{p}: holds NUL bytes, so it is a binary file, not a CSV log; pass the CSV file "
                              "(the format of `magnav calibrate --example`)")
